@@ -1,0 +1,43 @@
+"""The grasp-policy interface: (C, theta, omega, phi) candidates per primitive, best first."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from kinematics.camera import RGBDFrame
+from perception.keypoints.base import KeypointSet
+
+PRIMITIVES = ("fling", "pick_place", "pick_drag")
+
+
+@dataclass(frozen=True)
+class GraspAction:
+    """The paper's action parameters P = (C, theta, omega, phi) in image space.
+
+    fling / pick_drag: two grasp pixels on the line through ``center_px`` at ``angle_rad`` (image
+    frame, from the +u axis toward +v), ``width_px`` apart; ``width_px=None`` means "at the cloth
+    mask's extremes on that line" (DextAIRity).
+    pick_place: pick at ``center_px``, place at ``center_px + width_px * (cos, sin)(angle_rad)``.
+    ``wrist_rad`` is phi, the end-effector rotation about the base y axis.
+    """
+
+    primitive: str
+    center_px: tuple[float, float]
+    angle_rad: float
+    width_px: float | None
+    wrist_rad: float = 0.0
+    value: float = 0.0  # the policy's score (higher is better)
+
+    def __post_init__(self):
+        if self.primitive not in PRIMITIVES:
+            raise ValueError(f"unknown primitive {self.primitive!r}; known: {PRIMITIVES}")
+
+
+class GraspPolicy(Protocol):
+    name: str
+
+    def candidates(self, frame: RGBDFrame, mask: np.ndarray, primitive: str,
+                   keypoints: KeypointSet | None = None, k: int = 5) -> list[GraspAction]:
+        """Up to ``k`` valid actions for ``primitive``, best first (empty list: none valid)."""
