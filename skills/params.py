@@ -1,0 +1,55 @@
+"""Skill parameters (image space, as the paper defines them) and the skill result.
+
+Trees write parameters to the blackboard; skill leaves read them. Observation keys that skill
+leaves also read (written by the perception leaves): ``/observation/frame`` (RGBDFrame, for
+deprojection) and ``/observation/mask`` (bool H x W fabric mask, for omega = None).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+OBS_FRAME_KEY = "/observation/frame"
+OBS_MASK_KEY = "/observation/mask"
+SKILL_RESULT_KEY = "/skill/result"
+
+
+@dataclass(frozen=True)
+class LineGraspParams:
+    """Fling and pick & drag: (C, theta, omega, phi).
+
+    Two grasp pixels on the line through ``center_px`` at ``angle_rad`` (from +u toward +v),
+    ``width_px`` apart, or at the fabric mask's extremes on that line when ``width_px`` is None.
+    ``wrist_rad`` is phi, the tool rotation about the base y axis.
+    """
+
+    center_px: tuple[float, float]
+    angle_rad: float
+    width_px: float | None = None
+    wrist_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class PickPlaceParams:
+    """One-arm pick & place; ``arm=None`` lets the skill choose the arm that reaches both better."""
+
+    pick_px: tuple[float, float]
+    place_px: tuple[float, float]
+    wrist_rad: float = 0.0
+    arm: str | None = None
+
+
+@dataclass(frozen=True)
+class FoldParams:
+    """Two simultaneous pick & places (both arms at once); the skill assigns arms to pairs."""
+
+    picks_px: tuple[tuple[float, float], tuple[float, float]]
+    places_px: tuple[tuple[float, float], tuple[float, float]]
+
+
+@dataclass(frozen=True)
+class SkillResult:
+    skill: str
+    success: bool
+    reason: str = ""  # empty on success; e.g. "unreachable: ...", "no cloth grasped: ...", "clearance: ..."
+    duration_s: float = 0.0  # backend-clock seconds from start to end
+    caught_cloth: bool = False
