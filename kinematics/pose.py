@@ -5,11 +5,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from kinematics.errors import ConfigError
+
 
 def _as_vec3(v) -> np.ndarray:
-    a = np.asarray(v, dtype=float).reshape(3)
+    # ConfigError is a ValueError too, so callers catching ValueError keep working.
+    try:
+        a = np.asarray(v, dtype=float).reshape(3)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"pose position must be 3 numbers, got {v!r}") from exc
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"pose position must be finite, got {a}")
+        raise ConfigError(f"pose position must be finite, got {a}")
     return a
 
 
@@ -22,9 +28,14 @@ class Pose:
 
     def __post_init__(self):
         object.__setattr__(self, "position_m", _as_vec3(self.position_m))
-        r = np.asarray(self.rotation, dtype=float).reshape(3, 3)
+        try:
+            r = np.asarray(self.rotation, dtype=float).reshape(3, 3)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"pose rotation must be a 3x3 matrix, got {self.rotation!r}") from exc
         if not np.all(np.isfinite(r)) or not np.allclose(r @ r.T, np.eye(3), atol=1e-6):
-            raise ValueError("pose rotation must be a finite orthonormal 3x3 matrix")
+            raise ConfigError("pose rotation must be a finite orthonormal 3x3 matrix")
+        if np.linalg.det(r) < 0:
+            raise ConfigError("pose rotation must be a proper rotation (det +1), got a reflection")
         object.__setattr__(self, "rotation", r)
 
     @property
