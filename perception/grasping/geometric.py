@@ -1,0 +1,269 @@
+"""A geometric grasp-policy baseline from the fabric mask (and keypoints), no learning.
+
+- fling: lines through the mask centroid, the principal axis first, then its perpendicular, then
+  other angles by the cloth's span; ``width_px=None`` so the grasps sit at the mask's extremes on
+  the line (DextAIRity's rule, which the fling skill applies to the same mask).
+- pick_place: the mask points farthest from the centroid (one per direction), pulled outward
+  along centroid -> point.
+- pick_drag (FabricFolding): one grasp holds the cloth near the mask centre, the other pulls an
+  edge point away from the centre. With T-shirt keypoints the side whose sleeve is missing or
+  shorter than its flat length is dragged first.
+
+Every candidate is checked before it is returned: grasp pixels on the cloth (after an inset from
+the edge), inside the image, and accepted by the caller's reachability test; invalid ones are
+dropped. Perception does not import skills, so reachability arrives from the caller as a boolean
+(H, W) image or a callable mapping (N, 2) pixels to (N,) bools.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Union
+
+import cv2
+import numpy as np
+
+from kinematics.camera import RGBDFrame
+from kinematics.errors import ConfigError, PerceptionError
+from perception.grasping.base import PRIMITIVES, GraspAction
+from perception.keypoints.base import KeypointSet
+from perception.mask import check_mask
+
+Reachability = Union[np.ndarray, Callable[[np.ndarray], np.ndarray], None]
+
+
+@dataclass(frozen=True)
+class GeometricGraspConfig:
+    n_fling_angles: int = 8  # angles tried over [0, pi) besides the principal axis and its normal
+    edge_inset_px: float = 4.0  # grasp this far inside the mask edge, so the fingers close on cloth
+    min_fling_width_px: float = 40.0
+    pull_px: float = 40.0  # pick & place pull distance
+    min_pick_separation_rad: float = np.deg2rad(30)  # between pick & place candidates around the centroid
+    min_drag_width_px: float = 60.0  # hold and drag grasps at least this far apart (arm clearance)
+    # pick & drag: a sleeve shorter than this fraction of its flat length (or of the other sleeve's)
+    # counts as tucked
+    sleeve_ratio_threshold: float = 0.85
+    flat_sleeve_length_px: float | None = None
+    min_mask_px: int = 50
+
+    def __post_init__(self):
+        if self.n_fling_angles < 0 or self.edge_inset_px < 0 or self.pull_px <= 0:
+            raise ConfigError("n_fling_angles and edge_inset_px must be >= 0, pull_px > 0")
+        if not 0 < self.sleeve_ratio_threshold <= 1:
+            raise ConfigError(f"sleeve_ratio_threshold must be in (0, 1], got {self.sleeve_ratio_threshold}")
+
+
+def _unit(a: float) -> np.ndarray:
+    return np.array([np.cos(a), np.sin(a)])
+
+
+class MaskGeometry:
+    """Centroid, principal axis and ray extremes of one fabric mask."""
+
+    def __init__(self, mask: np.ndarray):
+        self.mask = mask
+        self.h, self.w = mask.shape
+        vs, us = np.nonzero(mask)
+        self.centroid = np.array([us.mean(), vs.mean()])
+        cov = np.cov(np.stack([us, vs]).astype(float)) if len(us) > 1 else np.eye(2)
+        evals, evecs = np.linalg.eigh(cov)
+        major = evecs[:, int(np.argmax(evals))]
+        self.principal_angle_rad = float(np.arctan2(major[1], major[0]) % np.pi)
+        self.elongation = float(np.sqrt(max(evals.max(), 1e-9) / max(evals.min(), 1e-9)))
+        self.area_px = int(len(us))
+
+    def on_cloth(self, uv: np.ndarray) -> np.ndarray:
+        uv = np.atleast_2d(uv)
+        u, v = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
+        inside = (u >= 0) & (u < self.w) & (v >= 0) & (v < self.h)
+        out = np.zeros(len(uv), dtype=bool)
+        out[inside] = self.mask[v[inside], u[inside]]
+        return out
+
+    def ray_extreme(self, origin: np.ndarray, direction: np.ndarray, inset_px: float) -> np.ndarray | None:
+        """The farthest cloth pixel from ``origin`` along ``direction``, moved ``inset_px`` back
+        toward the origin and then further until it lies on cloth; None if the ray meets no cloth."""
+        t_max = float(np.hypot(self.w, self.h))
+        ts = np.arange(0.0, t_max, 1.0)
+        pts = origin + ts[:, None] * direction
+        hit = self.on_cloth(pts)
+        if not hit.any():
+            return None
+        t_far = ts[np.nonzero(hit)[0][-1]]
+        for t in np.arange(t_far - inset_px, -0.5, -1.0):
+            p = origin + max(t, 0.0) * direction
+            if self.on_cloth(p)[0]:
+                return p
+        return None
+
+
+class GeometricGraspPolicy:
+    """Implements ``GraspPolicy`` from mask geometry; ``reachable`` filters grasp/place pixels."""
+
+    name = "geometric_mask_extremes"
+
+    def __init__(self, config: GeometricGraspConfig | None = None, reachable: Reachability = None):
+        self.config = config or GeometricGraspConfig()
+        if reachable is not None and not callable(reachable):
+            r = np.asarray(reachable)
+            if r.ndim != 2 or r.dtype != bool:
+                raise ConfigError(f"reachable must be a bool (H, W) image or a callable, got {r.dtype} {r.shape}")
+        self._reachable = reachable
+
+    def candidates(self, frame: RGBDFrame | None, mask: np.ndarray, primitive: str,
+                   keypoints: KeypointSet | None = None, k: int = 5) -> list[GraspAction]:
+        if primitive not in PRIMITIVES:
+            raise PerceptionError(f"unknown primitive {primitive!r}; known: {PRIMITIVES}")
+        if k < 1:
+            raise ConfigError(f"k must be >= 1, got {k}")
+        shape = None if frame is None else frame.depth_m.shape
+        geo = MaskGeometry(check_mask(mask, shape=shape, min_pixels=self.config.min_mask_px))
+        if primitive == "fling":
+            acts = self._fling(geo)
+        elif primitive == "pick_place":
+            acts = self._pick_place(geo)
+        else:
+            acts = self._pick_drag(geo, keypoints)
+        acts.sort(key=lambda a: -a.value)
+        return acts[:k]
+
+    def reachable(self, uv: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        uv = np.atleast_2d(np.asarray(uv, dtype=float))
+        h, w = shape
+        inside = (uv[:, 0] >= 0) & (uv[:, 0] <= w - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= h - 1)
+        if self._reachable is None:
+            return inside
+        if callable(self._reachable):
+            r = np.asarray(self._reachable(uv), dtype=bool).reshape(-1)
+            if r.shape != (len(uv),):
+                raise PerceptionError(f"reachability callable returned shape {r.shape} for {len(uv)} pixels")
+            return inside & r
+        img = np.asarray(self._reachable)
+        if img.shape != tuple(shape):
+            raise PerceptionError(f"reachability image {img.shape} does not match the mask {tuple(shape)}")
+        out = np.zeros(len(uv), dtype=bool)
+        u, v = np.round(uv[inside, 0]).astype(int), np.round(uv[inside, 1]).astype(int)
+        out[inside] = img[v, u]
+        return out
+
+    # ---- fling ----
+    def _fling(self, geo: MaskGeometry) -> list[GraspAction]:
+        cfg = self.config
+        a0 = geo.principal_angle_rad
+        angles = [(a0, 2.0), ((a0 + np.pi / 2) % np.pi, 1.5)]
+        for a in np.arange(cfg.n_fling_angles) * np.pi / max(cfg.n_fling_angles, 1):
+            if min(abs((a - b + np.pi / 2) % np.pi - np.pi / 2) for b, _ in angles) > np.deg2rad(5):
+                angles.append((float(a), 0.0))
+        out, widths = [], []
+        for a, bonus in angles:
+            d = _unit(a)
+            p1, p2 = geo.ray_extreme(geo.centroid, -d, cfg.edge_inset_px), geo.ray_extreme(geo.centroid, d,
+                                                                                           cfg.edge_inset_px)
+            if p1 is None or p2 is None:
+                continue
+            width = float(np.linalg.norm(p2 - p1))
+            if width < cfg.min_fling_width_px or not self.reachable(np.stack([p1, p2]), geo.mask.shape).all():
+                continue
+            widths.append(width)
+            out.append((a, bonus, width))
+        if not out:
+            return []
+        wmax = max(widths)
+        c = (float(geo.centroid[0]), float(geo.centroid[1]))
+        # principal axis, then its normal, then the rest by span: bonus dominates, span breaks ties
+        return [GraspAction("fling", c, float(a), None, 0.0, value=bonus + width / wmax) for a, bonus, width in out]
+
+    # ---- pick & place ----
+    def _pick_place(self, geo: MaskGeometry) -> list[GraspAction]:
+        cfg = self.config
+        contours, _ = cv2.findContours(geo.mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        pts = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(float)
+        rel = pts - geo.centroid
+        dist = np.linalg.norm(rel, axis=1)
+        ang = np.arctan2(rel[:, 1], rel[:, 0])
+        dmax = float(dist.max())
+        chosen, out = [], []
+        for i in np.argsort(-dist):
+            if any(abs((ang[i] - a + np.pi) % (2 * np.pi) - np.pi) < cfg.min_pick_separation_rad for a in chosen):
+                continue
+            chosen.append(ang[i])
+            d = rel[i] / max(dist[i], 1e-9)
+            pick = geo.ray_extreme(geo.centroid, d, cfg.edge_inset_px)
+            if pick is None:
+                continue
+            place = pick + cfg.pull_px * d
+            if not self.reachable(np.stack([pick, place]), geo.mask.shape).all():
+                continue
+            out.append(GraspAction("pick_place", (float(pick[0]), float(pick[1])), float(np.arctan2(d[1], d[0])),
+                                   cfg.pull_px, 0.0, value=float(dist[i] / dmax)))
+            if len(chosen) >= int(2 * np.pi / cfg.min_pick_separation_rad):
+                break
+        return out
+
+    # ---- pick & drag ----
+    def _pick_drag(self, geo: MaskGeometry, keypoints: KeypointSet | None) -> list[GraspAction]:
+        cfg = self.config
+        hold = geo.centroid if geo.on_cloth(geo.centroid)[0] else self._nearest_cloth(geo, geo.centroid)
+        directions = self._drag_directions(geo, keypoints)
+        out = []
+        for direction, value in directions:
+            drag = geo.ray_extreme(hold, direction, cfg.edge_inset_px)
+            if drag is None:
+                continue
+            width = float(np.linalg.norm(drag - hold))
+            if width < cfg.min_drag_width_px or not self.reachable(np.stack([hold, drag]), geo.mask.shape).all():
+                continue
+            mid = (hold + drag) / 2
+            # the first grasp (mid - width/2 along the angle) holds, the second is dragged outward
+            out.append(GraspAction("pick_drag", (float(mid[0]), float(mid[1])),
+                                   float(np.arctan2(direction[1], direction[0])), width, 0.0, value=value))
+        return out
+
+    def _drag_directions(self, geo: MaskGeometry, kps: KeypointSet | None) -> list[tuple[np.ndarray, float]]:
+        """Directions from the mask centre to drag along, with a priority value each."""
+        cfg = self.config
+        generic = [(_unit(geo.principal_angle_rad), 0.2), (-_unit(geo.principal_angle_rad), 0.2),
+                   (_unit(geo.principal_angle_rad + np.pi / 2), 0.1), (-_unit(geo.principal_angle_rad + np.pi / 2), 0.1)]
+        if kps is None or kps.fabric != "tshirt":
+            return generic
+        sides = {}
+        for side in ("left", "right"):
+            sh, sl = kps.uv(f"{side}_shoulder"), kps.uv(f"{side}_sleeve")
+            sides[side] = (sh, None if sh is None or sl is None else float(np.linalg.norm(sl - sh)))
+        lengths = [l for _, l in sides.values() if l is not None]
+        ref = cfg.flat_sleeve_length_px or (max(lengths) if lengths else None)
+        out = []
+        for side, (sh, length) in sides.items():
+            if sh is None:
+                continue  # without the shoulder we do not know which way that sleeve lies
+            ratio = 0.0 if length is None else (length / ref if ref else 1.0)
+            if ratio >= cfg.sleeve_ratio_threshold:
+                continue
+            d = sh - geo.centroid
+            if np.linalg.norm(d) < 1e-6:
+                continue
+            out.append((d / np.linalg.norm(d), 1.0 + (1.0 - ratio)))
+        return out + generic
+
+    @staticmethod
+    def _nearest_cloth(geo: MaskGeometry, p: np.ndarray) -> np.ndarray:
+        vs, us = np.nonzero(geo.mask)
+        i = int(np.argmin((us - p[0]) ** 2 + (vs - p[1]) ** 2))
+        return np.array([us[i], vs[i]], dtype=float)
+
+
+def line_grasp_pixels(action: GraspAction, mask: np.ndarray | None = None,
+                      inset_px: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The two grasp pixels of a fling / pick & drag action: ``width_px`` apart on its line, or at
+    the mask's extremes on that line when ``width_px`` is None (then ``mask`` is required)."""
+    if action.primitive == "pick_place":
+        raise PerceptionError("pick_place has one grasp pixel (center_px); this is for line grasps")
+    c, d = np.asarray(action.center_px, dtype=float), _unit(action.angle_rad)
+    if action.width_px is not None:
+        return c - action.width_px / 2 * d, c + action.width_px / 2 * d
+    if mask is None:
+        raise PerceptionError("width_px is None (grasp at the mask extremes): pass the fabric mask")
+    geo = MaskGeometry(check_mask(mask))
+    p1, p2 = geo.ray_extreme(c, -d, inset_px), geo.ray_extreme(c, d, inset_px)
+    if p1 is None or p2 is None:
+        raise PerceptionError(f"the line through {action.center_px} at {action.angle_rad:.2f} rad misses the cloth")
+    return p1, p2
