@@ -1,0 +1,176 @@
+import numpy as np
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from fakes import (FakeBackend, FakeCoverage, FakeGraspPolicy, FakeWorld, fake_leaves, fake_perception, flat_tshirt_uv,
+                   run_tree)
+from trees.config import TreeConfig, UnfoldConfig, tshirt_same_side_pairs
+from trees.builtin import fold_towel, fold_tshirt, unfold
+from trees.keys import ACTION_LOG_KEY, ACTIONS_KEY, FAILURE_REASON_KEY, PRIMITIVE_KEY
+
+BB = py_trees.blackboard.Blackboard
+
+
+def build(world, policy=None, seed=0, **unfold_kw):
+    cfg = TreeConfig(seed=seed, unfold=UnfoldConfig(**unfold_kw))
+    return unfold(fabric=world.fabric, config=cfg, leaves=fake_leaves(world),
+                  perception=fake_perception(world, policy))
+
+
+def skills_called(world):
+    return [skill for _, skill, _ in world.calls]
+
+
+def test_gate_passes_without_acting_when_already_unfolded():
+    world = FakeWorld(coverage=0.85)
+    root = build(world)
+    run_tree(root, world)
+    assert root.status == Status.SUCCESS
+    assert world.calls == []
+    assert BB.get(ACTIONS_KEY) == 0
+
+
+def test_gate_is_strictly_above_s2():
+    world = FakeWorld(coverage=0.8, gain={"pick_place": 0.0, "pick_drag": 0.0, "fling": 0.0})
+    root = build(world, max_actions=2)
+    run_tree(root, world)
+    assert root.status == Status.FAILURE
+    assert len(world.calls) == 2
+
+
+def test_gate_needs_the_keypoints():
+    uv = flat_tshirt_uv()
+    del uv["right_sleeve"]
+    world = FakeWorld(coverage=0.95, uv=uv, gain={})
+    root = build(world, max_actions=3)
+    run_tree(root, world)
+    assert root.status == Status.FAILURE  # never detects the sleeve, so never "unfolded"
+    assert len(world.calls) == 3
+    # Keypoints of the gate can be narrowed by config:
+    world2 = FakeWorld(coverage=0.95, uv=uv)
+    root2 = build(world2, required_keypoints=("left_shoulder", "right_shoulder"))
+    run_tree(root2, world2)
+    assert root2.status == Status.SUCCESS and world2.calls == []
+
+
+def test_low_coverage_flings_until_the_gate_passes():
+    world = FakeWorld(coverage=0.3)
+    root = build(world, seed=0)
+    run_tree(root, world)
+    assert root.status == Status.SUCCESS
+    # 0.3 -> 0.55 -> 0.8 (not > S2) -> ... P(fling) is 0.99 below S1 and 0.01 at 0.8.
+    assert skills_called(world)[:2] == ["fling", "fling"]
+    assert world.coverage > 0.8
+    log = BB.get(ACTION_LOG_KEY)
+    assert [r.primitive for r in log] == skills_called(world)
+    assert log[0].coverage_before == pytest.approx(0.3)
+    assert log[1].coverage_before == pytest.approx(0.55)
+
+
+def test_budget_of_actions_ends_with_failure_and_reason():
+    world = FakeWorld(coverage=0.3, gain={})
+    root = build(world, max_actions=20)
+    run_tree(root, world, max_ticks=5000)
+    assert root.status == Status.FAILURE
+    assert len(world.calls) == 20
+    assert "action budget spent: 20 of 20" in BB.get(FAILURE_REASON_KEY)
+
+
+def test_failed_attempt_falls_back_to_next_best_candidate():
+    world = FakeWorld(coverage=0.3)
+    world.script("fling", "unreachable: left arm", "no cloth grasped: right")
+    policy = FakeGraspPolicy()
+    root = build(world, policy)
+    run_tree(root, world)
+    assert root.status == Status.SUCCESS
+    centres = [params.center_px[0] for _, _, params in world.calls[:3]]
+    assert centres == [10.0, 11.0, 12.0]  # candidates 1, 2, 3 of the same choice
+    assert policy.asked[0] == "fling" and len(policy.asked) == len(world.calls) - 2
+    log = BB.get(ACTION_LOG_KEY)
+    assert [r.success for r in log[:3]] == [False, False, True]
+    assert log[0].reason == "unreachable: left arm"
+
+
+def test_three_failures_in_a_row_end_the_episode():
+    world = FakeWorld(coverage=0.3)
+    world.script("fling", "unreachable: a", "unreachable: b", "no cloth grasped: c")
+    root = build(world)
+    run_tree(root, world)
+    assert root.status == Status.FAILURE
+    assert len(world.calls) == 3
+    reason = BB.get(FAILURE_REASON_KEY)
+    assert reason.startswith("3 failed attempts in a row") and "no cloth grasped: c" in reason
+
+
+def test_a_success_resets_the_failure_count():
+    world = FakeWorld(coverage=0.3)
+    world.script("fling", "unreachable: a", "unreachable: b", True, "unreachable: c", "unreachable: d")
+    root = build(world)
+    run_tree(root, world)
+    assert root.status == Status.SUCCESS
+
+
+def test_no_candidates_counts_as_failure_not_action():
+    world = FakeWorld(coverage=0.3)
+    root = build(world, FakeGraspPolicy(empty_for=("fling",)))
+    run_tree(root, world)
+    assert root.status == Status.FAILURE
+    assert world.calls == []
+    assert BB.get(ACTIONS_KEY) == 0
+    assert "no valid fling grasp candidate" in BB.get(FAILURE_REASON_KEY)
+
+
+def _first_quasi_static_seed(coverage):
+    # The tree draws from default_rng(seed); find a seed whose first draw is quasi-static.
+    for seed in range(100):
+        if np.random.default_rng(seed).random() >= 0.01:
+            return seed
+
+
+def test_eq4_branch_in_the_tree_drag_when_sleeve_shortened():
+    # The fake shirt's shoulder->sleeve distance is 0.344 m; d0 = 0.40 m makes it "shortened".
+    world = FakeWorld(coverage=0.81, uv=dict(flat_tshirt_uv()))
+    del world.uv["right_waist"]  # keeps the gate closed so that the loop acts once
+    seed = _first_quasi_static_seed(0.81)
+    pairs = {"tshirt": tshirt_same_side_pairs(0.40), "towel": ()}
+    root = build(world, seed=seed, max_actions=1, same_side_pairs=pairs)
+    run_tree(root, world)
+    assert skills_called(world) == ["pick_drag"]
+    assert BB.get(PRIMITIVE_KEY).drag_side in ("left", "right")
+
+
+def test_eq4_branch_in_the_tree_place_when_sleeve_at_flat_length():
+    world = FakeWorld(coverage=0.81, uv=dict(flat_tshirt_uv()))
+    del world.uv["right_waist"]
+    seed = _first_quasi_static_seed(0.81)
+    pairs = {"tshirt": tshirt_same_side_pairs(0.30), "towel": ()}
+    root = build(world, seed=seed, max_actions=1, same_side_pairs=pairs)
+    run_tree(root, world)
+    assert skills_called(world) == ["pick_place"]
+    params = world.calls[0][2]
+    assert params.place_px == pytest.approx((30.0, 20.0))  # centre + width * (cos 0, sin 0)
+
+
+def test_interrupt_terminates_the_running_skill():
+    world = FakeWorld(coverage=0.3, ticks_per_skill=50)
+    backend = FakeBackend(world)
+    root = build(world)
+    tree = py_trees.trees.BehaviourTree(root)
+    tree.setup(timeout=5, backend=backend, coverage=FakeCoverage(world))
+    for _ in range(10):
+        tree.tick()
+    assert root.status == Status.RUNNING and world.calls
+    root.stop(Status.INVALID)  # what the executive does on Ctrl-C
+    assert world.terminated == ["fling"]
+    assert backend.stopped == 1 and sorted(backend.opened) == ["left", "right"]
+
+
+@pytest.mark.parametrize("factory,fabric", [(fold_tshirt, "tshirt"), (fold_towel, "towel"), (unfold, "tshirt"),
+                                            (unfold, "towel")])
+def test_every_node_has_a_unique_explicit_name(factory, fabric):
+    world = FakeWorld(fabric=fabric)
+    root = factory(fabric=fabric, leaves=fake_leaves(world), perception=fake_perception(world))
+    names = [b.name for b in root.iterate()]
+    assert len(names) == len(set(names)), sorted(n for n in names if names.count(n) > 1)
+    assert not any("-" in n and len(n) > 30 and n.count("-") >= 4 for n in names)  # no UUID names

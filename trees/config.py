@@ -1,0 +1,153 @@
+"""Typed configuration of the trees: the paper's thresholds, the action bound, the fold geometry.
+
+Defaults are the paper's (S1 = 0.65, S2 = 0.8, at most 20 actions) or the peer heuristics in
+``shared/reference/peer-primitives.md`` (Cloth Funnels' T-shirt fold fractions).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from kinematics.errors import ConfigError
+from perception.keypoints.base import KEYPOINT_NAMES
+
+FABRICS = tuple(KEYPOINT_NAMES)
+
+
+def _fraction(name: str, value: float, low: float = 0.0, high: float = 1.0) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and low <= value <= high):
+        raise ConfigError(f"{name} must be a number in [{low}, {high}], got {value!r}")
+
+
+def check_fabric(fabric: str) -> str:
+    if fabric not in KEYPOINT_NAMES:
+        raise ConfigError(f"unknown fabric {fabric!r}; known fabrics: {', '.join(FABRICS)}")
+    return fabric
+
+
+@dataclass(frozen=True)
+class PrimitivePolicyConfig:
+    """Eq. 3 thresholds: fling below ``s1``, fine-tuning above ``s2`` (also the unfold gate)."""
+
+    s1: float = 0.65
+    s2: float = 0.8
+
+    def __post_init__(self):
+        _fraction("S1", self.s1)
+        _fraction("S2", self.s2)
+        if not self.s1 < self.s2:
+            raise ConfigError(f"S1 must be below S2, got S1={self.s1}, S2={self.s2}")
+
+
+@dataclass(frozen=True)
+class SameSidePair:
+    """Eq. 4's K_ss / d_ss / d0 for one side: two keypoints of the same side and their distance on
+    the table when the fabric lies fully unfolded (``flat_distance_m`` = d0)."""
+
+    side: str
+    first: str
+    second: str
+    flat_distance_m: float
+
+    def __post_init__(self):
+        if not (math.isfinite(self.flat_distance_m) and self.flat_distance_m > 0):
+            raise ConfigError(f"d0 for the {self.side} side must be a positive distance in metres, "
+                              f"got {self.flat_distance_m!r}")
+
+
+def tshirt_same_side_pairs(left_d0_m: float, right_d0_m: float | None = None) -> tuple[SameSidePair, ...]:
+    """Shoulder -> sleeve pairs of the long-sleeved T-shirt (the paper's example of Eq. 4)."""
+    right = left_d0_m if right_d0_m is None else right_d0_m
+    return (SameSidePair("left", "left_shoulder", "left_sleeve", left_d0_m),
+            SameSidePair("right", "right_shoulder", "right_sleeve", right))
+
+
+# sqrt(0.38^2 + 0.05^2): shoulder to cuff centre of sim.garments.TShirtSpec's default outline. The
+# executive replaces it with the distance measured on a flat capture of the garment in use.
+DEFAULT_TSHIRT_D0_M = 0.383
+
+
+@dataclass(frozen=True)
+class UnfoldConfig:
+    policy: PrimitivePolicyConfig = field(default_factory=PrimitivePolicyConfig)
+    max_actions: int = 20  # the paper's failure bound, for the whole episode (unfold + fold)
+    max_failures_in_row: int = 3
+    grasp_candidates: int = 5  # how many best-first candidates the grasp policy proposes per action
+    # Keypoints the gate needs detected; None = every keypoint of the fabric (the fold uses them all).
+    required_keypoints: tuple[str, ...] | None = None
+    # Eq. 4 pairs per fabric. The paper defines K_ss for the T-shirt's shoulder/sleeve; a towel has
+    # no such pair, so its quasi-static choice is always pick & place ("others").
+    same_side_pairs: dict[str, tuple[SameSidePair, ...]] = field(
+        default_factory=lambda: {"tshirt": tshirt_same_side_pairs(DEFAULT_TSHIRT_D0_M), "towel": ()})
+
+    def __post_init__(self):
+        for name in ("max_actions", "max_failures_in_row", "grasp_candidates"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ConfigError(f"{name} must be a positive integer, got {v!r}")
+        unknown = set(self.same_side_pairs) - set(FABRICS)
+        if unknown:
+            raise ConfigError(f"same_side_pairs for unknown fabrics {sorted(unknown)}")
+        for fabric, pairs in self.same_side_pairs.items():
+            for p in pairs:
+                for kp in (p.first, p.second):
+                    if kp not in KEYPOINT_NAMES[fabric]:
+                        raise ConfigError(f"{kp!r} is not a {fabric} keypoint; known: {KEYPOINT_NAMES[fabric]}")
+
+    def keypoints_needed(self, fabric: str) -> tuple[str, ...]:
+        check_fabric(fabric)
+        if self.required_keypoints is None:
+            return KEYPOINT_NAMES[fabric]
+        unknown = [k for k in self.required_keypoints if k not in KEYPOINT_NAMES[fabric]]
+        if unknown:
+            raise ConfigError(f"required keypoints {unknown} are not {fabric} keypoints; "
+                              f"known: {KEYPOINT_NAMES[fabric]}")
+        return self.required_keypoints
+
+    def pairs_for(self, fabric: str) -> tuple[SameSidePair, ...]:
+        return self.same_side_pairs.get(check_fabric(fabric), ())
+
+
+@dataclass(frozen=True)
+class TshirtFoldConfig:
+    """Cloth Funnels' heuristic (peer-primitives.md), with the paper's order: left sleeve, right
+    sleeve, then shoulders onto the waist."""
+
+    # Each sleeve goes toward (hem_mix * hem midpoint + (1 - hem_mix) * same-side hem corner).
+    hem_mix: float = 0.9
+    shoulder_pick_fraction: float = 0.95  # pick at hem + f * (shoulder - hem)
+    shoulder_place_fraction: float = 0.2  # place at hem + f * (shoulder - hem)
+
+    def __post_init__(self):
+        for n in ("hem_mix", "shoulder_pick_fraction", "shoulder_place_fraction"):
+            _fraction(n, getattr(self, n))
+        if self.shoulder_place_fraction >= self.shoulder_pick_fraction:
+            raise ConfigError("shoulder_place_fraction must be below shoulder_pick_fraction")
+
+
+@dataclass(frozen=True)
+class TowelFoldConfig:
+    """Fold in half, then in half again; each fold carries one edge's two corners onto the opposite
+    edge's corners, across the longer side first."""
+
+    # Fraction of the way from the picked corner to the opposite corner where it is placed; just
+    # under 1 keeps the carried layer from hanging over the far edge.
+    place_fraction: float = 0.95
+    n_folds: int = 2
+
+    def __post_init__(self):
+        _fraction("place_fraction", self.place_fraction, 0.5, 1.0)
+        if not isinstance(self.n_folds, int) or self.n_folds < 1:
+            raise ConfigError(f"n_folds must be a positive integer, got {self.n_folds!r}")
+
+
+@dataclass(frozen=True)
+class TreeConfig:
+    seed: int = 0  # seeds the Eq. 3 draw (numpy Generator)
+    unfold: UnfoldConfig = field(default_factory=UnfoldConfig)
+    tshirt_fold: TshirtFoldConfig = field(default_factory=TshirtFoldConfig)
+    towel_fold: TowelFoldConfig = field(default_factory=TowelFoldConfig)
+
+    def __post_init__(self):
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise ConfigError(f"seed must be a non-negative integer, got {self.seed!r}")

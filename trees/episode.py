@@ -1,0 +1,176 @@
+"""Episode bookkeeping shared by the unfold loop and the fold sequences: the action budget, the
+failures-in-a-row limit, and the per-action log the executive prints and plots.
+
+An *attempt* is one run of a skill leaf (successful or not); it counts toward the action budget
+(the paper's 20-action bound). A *failure* is an attempt whose skill failed, or an attempt that
+could not start (no grasp candidate, fold keypoints missing); three in a row end the episode.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import py_trees
+from py_trees.common import Access, Status
+
+from trees.keys import (ACTION_LOG_KEY, ACTIONS_KEY, ATTEMPT_KEY, FAILURE_REASON_KEY, FAILURES_IN_ROW_KEY,
+                        FOLDED_KEY, OBS_COVERAGE_KEY, SKILL_RESULT_KEY)
+
+
+@dataclass(frozen=True)
+class AttemptSpec:
+    """What the next skill run will do: written by the leaf that prepares the skill's parameters."""
+
+    phase: str  # "unfold" or "fold"
+    primitive: str  # skill name: fling, pick_place, pick_drag, fold
+    params: Any  # the skills.params dataclass written to the skill's parameter key
+    label: str = ""  # e.g. "candidate 2/5" or "fold step: left sleeve"
+
+
+@dataclass(frozen=True)
+class ActionRecord:
+    index: int  # 1-based action number within the episode
+    phase: str
+    primitive: str
+    params: Any
+    label: str
+    coverage_before: float | None
+    success: bool
+    reason: str
+    duration_s: float  # backend-clock seconds the skill took
+    time_s: float  # backend clock when the record was made
+
+
+def _get(bb, key, default):
+    return bb.get(key) if bb.exists(key) else default
+
+
+class InitEpisode(py_trees.behaviour.Behaviour):
+    """Resets the episode counters so a tree can be run again from a clean blackboard state."""
+
+    def __init__(self, name: str):
+        super().__init__(name=name)
+        self.bb = self.attach_blackboard_client(name=name)
+        for key in (ACTIONS_KEY, FAILURES_IN_ROW_KEY, FAILURE_REASON_KEY, ACTION_LOG_KEY, FOLDED_KEY,
+                    ATTEMPT_KEY, SKILL_RESULT_KEY):
+            self.bb.register_key(key, access=Access.WRITE)
+
+    def update(self) -> Status:
+        self.bb.set(ACTIONS_KEY, 0)
+        self.bb.set(FAILURES_IN_ROW_KEY, 0)
+        self.bb.set(FAILURE_REASON_KEY, "")
+        self.bb.set(ACTION_LOG_KEY, ())
+        self.bb.set(FOLDED_KEY, False)
+        self.bb.set(ATTEMPT_KEY, None)
+        self.bb.set(SKILL_RESULT_KEY, None)
+        return Status.SUCCESS
+
+
+class BudgetGuard(py_trees.behaviour.Behaviour):
+    """FAILURE (and the episode's reason) once the action budget is spent or too many attempts
+    failed in a row; SUCCESS otherwise."""
+
+    def __init__(self, name: str, max_actions: int, max_failures_in_row: int):
+        super().__init__(name=name)
+        self.max_actions = max_actions
+        self.max_failures_in_row = max_failures_in_row
+        self.bb = self.attach_blackboard_client(name=name)
+        for key in (ACTIONS_KEY, FAILURES_IN_ROW_KEY, OBS_COVERAGE_KEY):
+            self.bb.register_key(key, access=Access.READ)
+        self.bb.register_key(FAILURE_REASON_KEY, access=Access.WRITE)
+
+    def update(self) -> Status:
+        actions = _get(self.bb, ACTIONS_KEY, 0)
+        in_row = _get(self.bb, FAILURES_IN_ROW_KEY, 0)
+        if in_row >= self.max_failures_in_row:
+            last = _get(self.bb, FAILURE_REASON_KEY, "")
+            reason = f"{in_row} failed attempts in a row (last: {last})"
+        elif actions >= self.max_actions:
+            cov = _get(self.bb, OBS_COVERAGE_KEY, None)
+            reason = f"action budget spent: {actions} of {self.max_actions} actions" + (
+                f", coverage {cov:.3f}" if cov is not None else "")
+        else:
+            self.feedback_message = f"{actions}/{self.max_actions} actions, {in_row} failures in a row"
+            return Status.SUCCESS
+        self.bb.set(FAILURE_REASON_KEY, reason)
+        self.feedback_message = reason
+        return Status.FAILURE
+
+
+class ClearAttempt(py_trees.behaviour.Behaviour):
+    """Forgets the previous attempt and skill result, so that RecordAttempt can tell whether the
+    coming attempt actually ran a skill."""
+
+    def __init__(self, name: str):
+        super().__init__(name=name)
+        self.bb = self.attach_blackboard_client(name=name)
+        self.bb.register_key(ATTEMPT_KEY, access=Access.WRITE)
+        self.bb.register_key(SKILL_RESULT_KEY, access=Access.WRITE)
+
+    def update(self) -> Status:
+        self.bb.set(ATTEMPT_KEY, None)
+        self.bb.set(SKILL_RESULT_KEY, None)
+        return Status.SUCCESS
+
+
+class RecordAttempt(py_trees.decorators.Decorator):
+    """Around one attempt (prepare parameters + run the skill): counts it, logs an ActionRecord and
+    updates the failures-in-a-row count. ``swallow_failure=True`` reports SUCCESS after a failed
+    attempt so the surrounding loop goes on (the BudgetGuard decides when to stop); otherwise the
+    child's status passes through (for a Retry above it)."""
+
+    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, swallow_failure: bool):
+        super().__init__(name=name, child=child)
+        self.swallow_failure = swallow_failure
+        self.backend = None
+        self.bb = self.attach_blackboard_client(name=name)
+        for key in (ATTEMPT_KEY, SKILL_RESULT_KEY, OBS_COVERAGE_KEY):
+            self.bb.register_key(key, access=Access.READ)
+        for key in (ACTIONS_KEY, FAILURES_IN_ROW_KEY, FAILURE_REASON_KEY, ACTION_LOG_KEY):
+            self.bb.register_key(key, access=Access.WRITE)
+
+    def setup(self, **kwargs) -> None:
+        self.backend = kwargs.get("backend")
+
+    def _now(self) -> float:
+        return float(self.backend.time_s()) if self.backend is not None else 0.0
+
+    def update(self) -> Status:
+        status = self.decorated.status
+        if status == Status.RUNNING:
+            return Status.RUNNING
+        attempt = _get(self.bb, ATTEMPT_KEY, None)
+        result = _get(self.bb, SKILL_RESULT_KEY, None)
+        in_row = _get(self.bb, FAILURES_IN_ROW_KEY, 0)
+        ran = attempt is not None and result is not None
+        success = status == Status.SUCCESS and (not ran or bool(result.success))
+        if ran:
+            actions = _get(self.bb, ACTIONS_KEY, 0) + 1
+            self.bb.set(ACTIONS_KEY, actions)
+            reason = "" if success else (result.reason or f"{attempt.primitive} failed")
+            record = ActionRecord(index=actions, phase=attempt.phase, primitive=attempt.primitive,
+                                  params=attempt.params, label=attempt.label,
+                                  coverage_before=_get(self.bb, OBS_COVERAGE_KEY, None), success=success,
+                                  reason=reason, duration_s=float(result.duration_s), time_s=self._now())
+            self.bb.set(ACTION_LOG_KEY, _get(self.bb, ACTION_LOG_KEY, ()) + (record,))
+        else:
+            reason = "" if success else (_get(self.bb, FAILURE_REASON_KEY, "") or "the attempt could not start")
+        if success:
+            self.bb.set(FAILURES_IN_ROW_KEY, 0)
+            self.feedback_message = "attempt succeeded"
+            return Status.SUCCESS
+        self.bb.set(FAILURES_IN_ROW_KEY, in_row + 1)
+        self.bb.set(FAILURE_REASON_KEY, reason)
+        self.feedback_message = f"attempt failed: {reason}"
+        return Status.SUCCESS if self.swallow_failure else Status.FAILURE
+
+
+class MarkFolded(py_trees.behaviour.Behaviour):
+    def __init__(self, name: str):
+        super().__init__(name=name)
+        self.bb = self.attach_blackboard_client(name=name)
+        self.bb.register_key(FOLDED_KEY, access=Access.WRITE)
+
+    def update(self) -> Status:
+        self.bb.set(FOLDED_KEY, True)
+        return Status.SUCCESS

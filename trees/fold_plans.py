@@ -1,0 +1,102 @@
+"""Fold geometry from keypoints (pure functions, image pixels).
+
+The overhead camera looks straight down at the table, so image pixels are an affine image of the
+table plane and the peer heuristics' interpolations can be done on pixels directly.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from kinematics.errors import PerceptionError
+from perception.keypoints.base import KeypointSet
+from skills.params import FoldParams, PickPlaceParams
+from trees.config import TowelFoldConfig, TshirtFoldConfig
+
+
+class FoldPlanError(PerceptionError):
+    """The keypoints a fold step needs were not detected (or are degenerate)."""
+
+
+def _need(keypoints: KeypointSet, names: tuple[str, ...], step: str) -> dict[str, np.ndarray]:
+    missing = [n for n in names if keypoints.get(n) is None]
+    if missing:
+        raise FoldPlanError(f"fold step {step!r} needs keypoints {', '.join(missing)}, not detected "
+                            f"(detected: {', '.join(keypoints.detected) or 'none'})")
+    return {n: keypoints.uv(n) for n in names}
+
+
+def _px(p: np.ndarray) -> tuple[float, float]:
+    return (float(p[0]), float(p[1]))
+
+
+def tshirt_sleeve(keypoints: KeypointSet, side: str, config: TshirtFoldConfig) -> PickPlaceParams:
+    """Sleeve cuff onto the body: placed on the ray from the same-side shoulder toward a point just
+    inside the hem's same side, at the sleeve's own length from the shoulder."""
+    other = "right" if side == "left" else "left"
+    k = _need(keypoints, (f"{side}_shoulder", f"{side}_sleeve", f"{side}_waist", f"{other}_waist"),
+              f"{side} sleeve")
+    shoulder, sleeve = k[f"{side}_shoulder"], k[f"{side}_sleeve"]
+    hem_mid = (k["left_waist"] + k["right_waist"]) / 2
+    aim = config.hem_mix * hem_mid + (1 - config.hem_mix) * k[f"{side}_waist"]
+    direction = aim - shoulder
+    norm = float(np.linalg.norm(direction))
+    if norm < 1e-6:
+        raise FoldPlanError(f"{side} shoulder coincides with the hem; cannot aim the {side} sleeve fold")
+    place = shoulder + float(np.linalg.norm(sleeve - shoulder)) * direction / norm
+    return PickPlaceParams(pick_px=_px(sleeve), place_px=_px(place))
+
+
+def tshirt_shoulders_to_waist(keypoints: KeypointSet, config: TshirtFoldConfig) -> FoldParams:
+    """Both arms: pick near each shoulder, place just above the same-side hem corner."""
+    k = _need(keypoints, ("left_shoulder", "right_shoulder", "left_waist", "right_waist"), "shoulders to waist")
+    picks, places = [], []
+    for side in ("left", "right"):
+        hem, shoulder = k[f"{side}_waist"], k[f"{side}_shoulder"]
+        picks.append(_px(hem + config.shoulder_pick_fraction * (shoulder - hem)))
+        places.append(_px(hem + config.shoulder_place_fraction * (shoulder - hem)))
+    return FoldParams(picks_px=tuple(picks), places_px=tuple(places))
+
+
+def towel_half(keypoints: KeypointSet, config: TowelFoldConfig) -> FoldParams:
+    """Halve the longer side: the two corners of one short edge go onto the opposite edge's corners.
+
+    Corners are clockwise from the top-left: c1 top-left, c2 top-right, c3 bottom-right, c4
+    bottom-left (perception.keypoints.base)."""
+    k = _need(keypoints, ("corner1", "corner2", "corner3", "corner4"), "towel half")
+    c1, c2, c3, c4 = (k[f"corner{i}"] for i in range(1, 5))
+    across_u = (np.linalg.norm(c2 - c1) + np.linalg.norm(c3 - c4)) / 2
+    across_v = (np.linalg.norm(c4 - c1) + np.linalg.norm(c3 - c2)) / 2
+    if min(across_u, across_v) < 1.0:
+        raise FoldPlanError(f"towel corners are degenerate (edges {across_u:.1f} px, {across_v:.1f} px)")
+    if across_u >= across_v:  # wider than tall: left edge onto the right edge
+        pairs = ((c1, c2), (c4, c3))
+    else:  # taller than wide: top edge onto the bottom edge
+        pairs = ((c1, c4), (c2, c3))
+    f = config.place_fraction
+    return FoldParams(picks_px=tuple(_px(a) for a, _ in pairs),
+                      places_px=tuple(_px(a + f * (b - a)) for a, b in pairs))
+
+
+@dataclass(frozen=True)
+class FoldStep:
+    """One step of a fold sequence: a label, the skill that runs it and its planner."""
+
+    label: str
+    skill: str  # "pick_place" or "fold"
+    plan: Callable[[KeypointSet], object]
+
+
+def tshirt_steps(config: TshirtFoldConfig) -> tuple[FoldStep, ...]:
+    """The paper's order: left sleeve, right sleeve, then shoulders onto the waist."""
+    return (FoldStep("left sleeve", "pick_place", lambda kp: tshirt_sleeve(kp, "left", config)),
+            FoldStep("right sleeve", "pick_place", lambda kp: tshirt_sleeve(kp, "right", config)),
+            FoldStep("shoulders to waist", "fold", lambda kp: tshirt_shoulders_to_waist(kp, config)))
+
+
+def towel_steps(config: TowelFoldConfig) -> tuple[FoldStep, ...]:
+    names = ("in half", "in half again", "in half a third time")
+    return tuple(FoldStep(names[i] if i < len(names) else f"in half #{i + 1}", "fold",
+                          lambda kp: towel_half(kp, config)) for i in range(config.n_folds))

@@ -1,0 +1,132 @@
+"""Grasp choice for the unfold loop: ask the injected GraspPolicy for best-first candidates of the
+chosen primitive, turn a candidate into the skill's parameters, fall back to the next-best one."""
+from __future__ import annotations
+
+import math
+
+import py_trees
+from py_trees.common import Access, Status
+
+from kinematics.errors import FabricFoldError
+from perception.grasping.base import GraspAction, GraspPolicy
+from skills.params import LineGraspParams, PickPlaceParams
+from trees.episode import AttemptSpec
+from trees.keys import (ATTEMPT_KEY, CANDIDATE_INDEX_KEY, CANDIDATES_KEY, FAILURE_REASON_KEY, FAILURES_IN_ROW_KEY,
+                        OBS_FRAME_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY, PARAMS_KEYS, PRIMITIVE_KEY)
+
+
+class GraspConversionError(FabricFoldError, ValueError):
+    """A grasp candidate cannot be expressed as its skill's parameters."""
+
+
+def to_skill_params(action: GraspAction):
+    """GraspAction (C, theta, omega, phi) -> the skills.params type of its primitive."""
+    center = (float(action.center_px[0]), float(action.center_px[1]))
+    if action.primitive in ("fling", "pick_drag"):
+        return LineGraspParams(center_px=center, angle_rad=float(action.angle_rad),
+                               width_px=None if action.width_px is None else float(action.width_px),
+                               wrist_rad=float(action.wrist_rad))
+    if action.width_px is None or not math.isfinite(action.width_px):
+        raise GraspConversionError(f"pick_place candidate at {center} has no place distance (width_px)")
+    place = (center[0] + action.width_px * math.cos(action.angle_rad),
+             center[1] + action.width_px * math.sin(action.angle_rad))
+    return PickPlaceParams(pick_px=center, place_px=place, wrist_rad=float(action.wrist_rad))
+
+
+class ChooseGrasps(py_trees.behaviour.Behaviour):
+    """Writes the policy's candidates for the chosen primitive (possibly none) and resets the
+    candidate pointer; UseCandidate reports an empty list as a failed attempt."""
+
+    def __init__(self, name: str, policy: GraspPolicy, k: int):
+        super().__init__(name=name)
+        self.policy = policy
+        self.k = k
+        self.bb = self.attach_blackboard_client(name=name)
+        for key in (OBS_FRAME_KEY, OBS_MASK_KEY, OBS_KEYPOINTS_KEY, PRIMITIVE_KEY):
+            self.bb.register_key(key, access=Access.READ)
+        for key in (CANDIDATES_KEY, CANDIDATE_INDEX_KEY, FAILURE_REASON_KEY):
+            self.bb.register_key(key, access=Access.WRITE)
+
+    def update(self) -> Status:
+        primitive = self.bb.get(PRIMITIVE_KEY).primitive
+        try:
+            found = self.policy.candidates(self.bb.get(OBS_FRAME_KEY), self.bb.get(OBS_MASK_KEY), primitive,
+                                           keypoints=self.bb.get(OBS_KEYPOINTS_KEY), k=self.k)
+        except FabricFoldError as e:
+            found = []
+            self.bb.set(FAILURE_REASON_KEY, f"{self.name}: {e}")
+        wrong = [a.primitive for a in found if a.primitive != primitive]
+        if wrong:
+            raise FabricFoldError(f"grasp policy {getattr(self.policy, 'name', self.policy)!r} returned "
+                                  f"{wrong} candidates when asked for {primitive!r}")
+        self.bb.set(CANDIDATES_KEY, tuple(found[: self.k]))
+        self.bb.set(CANDIDATE_INDEX_KEY, 0)
+        self.feedback_message = f"{len(found)} {primitive} candidates"
+        return Status.SUCCESS
+
+
+class FallbackCandidateLeft(py_trees.behaviour.Behaviour):
+    """SUCCESS when the previous attempt failed and an untried candidate of the same choice is left:
+    the loop then skips the primitive draw and uses the next-best candidate."""
+
+    def __init__(self, name: str):
+        super().__init__(name=name)
+        self.bb = self.attach_blackboard_client(name=name)
+        for key in (FAILURES_IN_ROW_KEY, CANDIDATES_KEY, CANDIDATE_INDEX_KEY):
+            self.bb.register_key(key, access=Access.READ)
+
+    def update(self) -> Status:
+        if not (self.bb.exists(CANDIDATES_KEY) and self.bb.exists(CANDIDATE_INDEX_KEY)):
+            return Status.FAILURE
+        failed_last = self.bb.exists(FAILURES_IN_ROW_KEY) and self.bb.get(FAILURES_IN_ROW_KEY) > 0
+        left = len(self.bb.get(CANDIDATES_KEY)) - self.bb.get(CANDIDATE_INDEX_KEY)
+        self.feedback_message = f"{left} untried candidates"
+        return Status.SUCCESS if failed_last and left > 0 else Status.FAILURE
+
+
+class UseCandidate(py_trees.behaviour.Behaviour):
+    """Takes the next untried candidate, writes its parameters to the skill's key and the attempt
+    spec; FAILURE with a reason when none is left."""
+
+    def __init__(self, name: str):
+        super().__init__(name=name)
+        self.bb = self.attach_blackboard_client(name=name)
+        for key in (CANDIDATES_KEY, PRIMITIVE_KEY):
+            self.bb.register_key(key, access=Access.READ)
+        for key in (CANDIDATE_INDEX_KEY, ATTEMPT_KEY, FAILURE_REASON_KEY, *PARAMS_KEYS.values()):
+            self.bb.register_key(key, access=Access.WRITE)
+
+    def update(self) -> Status:
+        candidates = self.bb.get(CANDIDATES_KEY)
+        index = self.bb.get(CANDIDATE_INDEX_KEY)
+        primitive = self.bb.get(PRIMITIVE_KEY).primitive
+        if index >= len(candidates):
+            reason = f"no valid {primitive} grasp candidate" + (f" left after {index} tried" if index else "")
+            self.bb.set(FAILURE_REASON_KEY, reason)
+            self.feedback_message = reason
+            return Status.FAILURE
+        self.bb.set(CANDIDATE_INDEX_KEY, index + 1)
+        try:
+            params = to_skill_params(candidates[index])
+        except FabricFoldError as e:
+            self.bb.set(FAILURE_REASON_KEY, str(e))
+            self.feedback_message = str(e)
+            return Status.FAILURE
+        self.bb.set(PARAMS_KEYS[primitive], params)
+        self.bb.set(ATTEMPT_KEY, AttemptSpec("unfold", primitive, params,
+                                             f"candidate {index + 1}/{len(candidates)}"))
+        self.feedback_message = f"{primitive} candidate {index + 1}/{len(candidates)}"
+        return Status.SUCCESS
+
+
+class IsPrimitive(py_trees.behaviour.Behaviour):
+    """SUCCESS when the current choice is ``primitive`` (routes to that skill's branch)."""
+
+    def __init__(self, name: str, primitive: str):
+        super().__init__(name=name)
+        self.primitive = primitive
+        self.bb = self.attach_blackboard_client(name=name)
+        self.bb.register_key(PRIMITIVE_KEY, access=Access.READ)
+
+    def update(self) -> Status:
+        return Status.SUCCESS if self.bb.get(PRIMITIVE_KEY).primitive == self.primitive else Status.FAILURE

@@ -1,0 +1,39 @@
+"""Blackboard keys the trees, the policy leaves and the executive share.
+
+The observation keys that skills read (frame, mask) and the skill result key come from
+``skills.params`` so that there is exactly one spelling of each.
+"""
+from __future__ import annotations
+
+from skills.params import OBS_FRAME_KEY, OBS_MASK_KEY, SKILL_RESULT_KEY
+
+OBS_COVERAGE_KEY = "/observation/coverage"      # float, Eq. 1
+OBS_KEYPOINTS_KEY = "/observation/keypoints"    # perception.keypoints.base.KeypointSet
+OBS_COUNT_KEY = "/observation/count"            # int, incremented by every Observe
+
+PRIMITIVE_KEY = "/unfold/primitive"             # trees.policy.PrimitiveChoice of the current action
+CANDIDATES_KEY = "/unfold/candidates"           # tuple[GraspAction, ...], best first
+CANDIDATE_INDEX_KEY = "/unfold/candidate_index"  # int, which candidate the next attempt uses
+
+ACTIONS_KEY = "/episode/actions"                # int, skill attempts so far (the paper's 20-action bound)
+FAILURES_IN_ROW_KEY = "/episode/failures_in_row"  # int, consecutive failed attempts
+FAILURE_REASON_KEY = "/episode/failure_reason"  # str, why the episode ended in FAILURE ("" otherwise)
+ACTION_LOG_KEY = "/episode/action_log"          # tuple[trees.attempt.ActionRecord, ...]
+FOLDED_KEY = "/episode/folded"                  # bool, the whole fold sequence completed
+
+# One parameter key per skill leaf: trees write skills.params types here, the leaves read them.
+PARAMS_KEYS = {
+    "fling": "/skill/params/fling",
+    "pick_place": "/skill/params/pick_place",
+    "pick_drag": "/skill/params/pick_drag",
+    "fold": "/skill/params/fold",
+}
+
+__all__ = [
+    "OBS_FRAME_KEY", "OBS_MASK_KEY", "SKILL_RESULT_KEY", "OBS_COVERAGE_KEY", "OBS_KEYPOINTS_KEY",
+    "OBS_COUNT_KEY", "PRIMITIVE_KEY", "CANDIDATES_KEY", "CANDIDATE_INDEX_KEY", "ACTIONS_KEY",
+    "FAILURES_IN_ROW_KEY", "FAILURE_REASON_KEY", "ACTION_LOG_KEY", "FOLDED_KEY", "PARAMS_KEYS",
+]
+
+ATTEMPT_KEY = "/attempt/current"                # trees.episode.AttemptSpec of the attempt being run
+__all__.append("ATTEMPT_KEY")

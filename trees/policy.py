@@ -1,0 +1,145 @@
+"""The paper's primitive policy: Eq. 3 (dynamic vs quasi-static by coverage) and Eq. 4 (pick & drag
+vs pick & place from same-side keypoints), as pure functions and one py_trees leaf.
+
+Eq. 3, with C the coverage and a_d = fling, a_qs = quasi-static::
+
+    P(fling) = 0.99            if C <= S1
+               S2 - C          if S1 < C < S2
+               0.01            if S2 <= C
+
+Eq. 4: a_qs = pick & drag if K_ss and d_ss < d0, else pick & place. K_ss: both keypoints of a
+same-side pair are detected; d_ss their distance; d0 the same distance on the flat fabric.
+Distances are measured on the table plane (metres) so they do not depend on the camera height.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import py_trees
+from py_trees.common import Access, Status
+
+from kinematics.camera import PinholeCamera
+from kinematics.errors import FabricFoldError, PerceptionError
+from perception.keypoints.base import KeypointSet
+from trees.config import PrimitivePolicyConfig, SameSidePair
+from trees.keys import FAILURE_REASON_KEY, OBS_COVERAGE_KEY, OBS_FRAME_KEY, OBS_KEYPOINTS_KEY, PRIMITIVE_KEY
+
+DYNAMIC = "fling"
+QUASI_STATIC = "quasi_static"
+
+
+def _check_coverage(coverage: float) -> float:
+    c = float(coverage)
+    if not math.isfinite(c) or c < 0:
+        raise PerceptionError(f"coverage must be a finite non-negative number, got {coverage!r}")
+    return c
+
+
+def fling_probability(coverage: float, config: PrimitivePolicyConfig) -> float:
+    """P(a_d | C) of Eq. 3, exactly as written (note the jump from 0.99 to S2 - S1 just above S1)."""
+    c = _check_coverage(coverage)
+    if c <= config.s1:
+        return 0.99
+    if c < config.s2:
+        return config.s2 - c
+    return 0.01
+
+
+def draw_primitive_class(coverage: float, rng: np.random.Generator, config: PrimitivePolicyConfig) -> str:
+    """One Eq. 3 draw: ``"fling"`` or ``"quasi_static"``."""
+    return DYNAMIC if rng.random() < fling_probability(coverage, config) else QUASI_STATIC
+
+
+@dataclass(frozen=True)
+class SameSideMeasure:
+    side: str
+    distance_m: float  # d_ss
+    flat_distance_m: float  # d0
+
+    @property
+    def ratio(self) -> float:
+        return self.distance_m / self.flat_distance_m
+
+
+def same_side_measures(keypoints: KeypointSet, camera: PinholeCamera,
+                       pairs: tuple[SameSidePair, ...], table_z_m: float = 0.0) -> tuple[SameSideMeasure, ...]:
+    """d_ss for every pair whose two keypoints are both detected (the pairs where K_ss holds)."""
+    out = []
+    for pair in pairs:
+        a, b = keypoints.uv(pair.first), keypoints.uv(pair.second)
+        if a is None or b is None:
+            continue
+        pa, pb = camera.pixel_ray_to_plane(np.stack([a, b]), table_z_m)[:, :2]
+        out.append(SameSideMeasure(pair.side, float(np.linalg.norm(pa - pb)), pair.flat_distance_m))
+    return tuple(out)
+
+
+def quasi_static_primitive(measures: tuple[SameSideMeasure, ...]) -> tuple[str, SameSideMeasure | None]:
+    """Eq. 4. Returns the primitive and, for pick & drag, the side to drag (the one whose keypoints
+    are closest relative to d0, i.e. the most hidden or tucked sleeve)."""
+    shortened = [m for m in measures if m.distance_m < m.flat_distance_m]
+    if not shortened:
+        return "pick_place", None
+    return "pick_drag", min(shortened, key=lambda m: m.ratio)
+
+
+@dataclass(frozen=True)
+class PrimitiveChoice:
+    """One decision of the policy, with what it was based on (for the trace and the report)."""
+
+    primitive: str  # "fling", "pick_place" or "pick_drag"
+    coverage: float
+    fling_probability: float
+    drag_side: str | None = None
+    same_side: tuple[SameSideMeasure, ...] = ()
+
+
+def choose_primitive(coverage: float, keypoints: KeypointSet | None, camera: PinholeCamera | None,
+                     pairs: tuple[SameSidePair, ...], rng: np.random.Generator,
+                     config: PrimitivePolicyConfig) -> PrimitiveChoice:
+    """Eq. 3, then Eq. 4 when the draw is quasi-static."""
+    p = fling_probability(coverage, config)
+    if draw_primitive_class(coverage, rng, config) == DYNAMIC:
+        return PrimitiveChoice(DYNAMIC, float(coverage), p)
+    measures = ()
+    if keypoints is not None and pairs:
+        if camera is None:
+            raise PerceptionError("Eq. 4 needs the camera to measure keypoint distances on the table")
+        measures = same_side_measures(keypoints, camera, pairs)
+    primitive, side = quasi_static_primitive(measures)
+    return PrimitiveChoice(primitive, float(coverage), p, None if side is None else side.side, measures)
+
+
+class ChoosePrimitive(py_trees.behaviour.Behaviour):
+    """Reads the observation, draws the primitive (Eq. 3/Eq. 4) and writes a PrimitiveChoice."""
+
+    def __init__(self, name: str, pairs: tuple[SameSidePair, ...], rng: np.random.Generator,
+                 config: PrimitivePolicyConfig):
+        super().__init__(name=name)
+        self.pairs = pairs
+        self.rng = rng
+        self.config = config
+        self.bb = self.attach_blackboard_client(name=name)
+        for key in (OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_FRAME_KEY):
+            self.bb.register_key(key, access=Access.READ)
+        self.bb.register_key(PRIMITIVE_KEY, access=Access.WRITE)
+        self.bb.register_key(FAILURE_REASON_KEY, access=Access.WRITE)
+
+    def setup(self, **kwargs) -> None:
+        pass
+
+    def update(self) -> Status:
+        try:
+            frame = self.bb.get(OBS_FRAME_KEY)
+            choice = choose_primitive(self.bb.get(OBS_COVERAGE_KEY), self.bb.get(OBS_KEYPOINTS_KEY),
+                                      frame.camera, self.pairs, self.rng, self.config)
+        except (FabricFoldError, KeyError) as e:
+            reason = f"{self.name}: {e}"
+            self.bb.set(FAILURE_REASON_KEY, reason)
+            self.feedback_message = reason
+            return Status.FAILURE
+        self.bb.set(PRIMITIVE_KEY, choice)
+        self.feedback_message = f"{choice.primitive} (P(fling)={choice.fling_probability:.2f})"
+        return Status.SUCCESS

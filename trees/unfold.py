@@ -1,0 +1,69 @@
+"""The unfold loop (the paper's Fig. "Fabric unfolding") as a py_trees subtree.
+
+    unfold                                  Sequence
+      observe (initial)
+      unfold until ready                    Selector, reactive: the gate is re-checked every tick
+        unfolded? (coverage > S2, keypoints)
+        unfold actions                      Repeat forever; fails when one action fails
+          unfold action                     Sequence
+            action budget                   fails: budget spent or 3 failures in a row (reason)
+            grasp choice                    Selector
+              next-best candidate left?     after a failed attempt: reuse the candidate list
+              choose action                 Eq. 3/Eq. 4, then the grasp policy's candidates
+            record unfold attempt           counts/logs; a failed attempt does not end the loop
+              unfold attempt                clear, use next candidate, run the chosen skill
+            observe (after action)
+"""
+from __future__ import annotations
+
+import numpy as np
+import py_trees
+
+from trees.config import UnfoldConfig
+from trees.deps import PerceptionKit, SkillLeaves
+from trees.episode import BudgetGuard, ClearAttempt, RecordAttempt
+from trees.gate import Unfolded
+from trees.grasps import ChooseGrasps, FallbackCandidateLeft, IsPrimitive, UseCandidate
+from trees.keys import PARAMS_KEYS
+from trees.observe import Observe
+from trees.policy import ChoosePrimitive
+from perception.grasping.base import PRIMITIVES
+
+Seq = py_trees.composites.Sequence
+Sel = py_trees.composites.Selector
+
+
+def primitive_switch(name: str, leaves: SkillLeaves, primitives=PRIMITIVES) -> py_trees.behaviour.Behaviour:
+    """Runs the skill of the chosen primitive; fails when that skill fails."""
+    branches = [Seq(name=f"{p}?", memory=True, children=[
+        IsPrimitive(name=f"chosen {p}?", primitive=p),
+        leaves.for_primitive(p)(p, PARAMS_KEYS[p])]) for p in primitives]
+    return Sel(name=name, memory=True, children=branches)
+
+
+def build_unfold(fabric: str, leaves: SkillLeaves, perception: PerceptionKit, config: UnfoldConfig,
+                 rng: np.random.Generator) -> py_trees.behaviour.Behaviour:
+    def observe(name):
+        return Observe(name=name, fabric=fabric, masker=perception.masker, detector=perception.detector)
+
+    attempt = Seq(name="unfold attempt", memory=True, children=[
+        ClearAttempt(name="clear attempt"),
+        UseCandidate(name="use next candidate"),
+        primitive_switch("run chosen primitive", leaves)])
+    action = Seq(name="unfold action", memory=True, children=[
+        BudgetGuard(name="action budget", max_actions=config.max_actions,
+                    max_failures_in_row=config.max_failures_in_row),
+        Sel(name="grasp choice", memory=True, children=[
+            FallbackCandidateLeft(name="next-best candidate left?"),
+            Seq(name="choose action", memory=True, children=[
+                ChoosePrimitive(name="choose primitive (Eq. 3/Eq. 4)", pairs=config.pairs_for(fabric), rng=rng,
+                                config=config.policy),
+                ChooseGrasps(name="grasp candidates", policy=perception.grasp_policy, k=config.grasp_candidates)])]),
+        RecordAttempt(name="record unfold attempt", child=attempt, swallow_failure=True),
+        observe("observe (after action)")])
+    return Seq(name="unfold", memory=True, children=[
+        observe("observe (initial)"),
+        Sel(name="unfold until ready", memory=False, children=[
+            Unfolded(name=f"unfolded? (coverage > {config.policy.s2}, keypoints)", s2=config.policy.s2,
+                     needed=config.keypoints_needed(fabric)),
+            py_trees.decorators.Repeat(name="unfold actions", child=action, num_success=-1)])])
