@@ -1,0 +1,200 @@
+"""``SkillLeaf``: the py_trees leaf every primitive derives from.
+
+``initialise`` reads the parameters and the observation from the blackboard and plans the whole
+skill (a list of phases, see ``skills.phases``); ``update`` steps the backend once per tick and
+advances the phases; ``terminate(INVALID)`` (an interrupting branch) stops the arms and opens both
+grippers. The outcome goes to ``/skill/result`` as a ``SkillResult``.
+
+Dependencies arrive by keyword through ``tree.setup(backend=..., ik=..., planner=...,
+dual_arm=..., clearance=...)``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import py_trees
+from py_trees.common import Access, Status
+
+from kinematics.camera import RGBDFrame
+from kinematics.errors import ConfigError, FabricFoldError, TrajectoryRefused, UnreachablePose
+from skills.backend import ARMS, RobotBackend
+from skills.errors import ClearanceRefused, InvalidSkillInput, SkillFailure, UnreachableGrasp
+from skills.motion import MotionPlanner
+from skills.params import OBS_FRAME_KEY, OBS_MASK_KEY, SKILL_RESULT_KEY, SkillResult
+from skills.phases import Move, PhaseRunner
+
+REQUIRED_DEPENDENCIES = ("backend", "ik", "planner", "dual_arm", "clearance")
+
+
+@dataclass(frozen=True)
+class SkillInputs:
+    """What a planner gets: the parameters, the observation they refer to, and where the arms are."""
+
+    params: object
+    frame: RGBDFrame
+    mask: np.ndarray | None
+    q_start_rad: np.ndarray  # (14,)
+
+
+@dataclass(frozen=True)
+class TrackingSample:
+    """Commanded vs measured tool positions during a trajectory, at one control step."""
+
+    phase: str
+    t_s: float  # since the trajectory started
+    error_m: float  # the larger of the two arms' tool position errors
+
+
+class SkillLeaf(py_trees.behaviour.Behaviour):
+    """Base of the primitive leaves. Subclasses set ``skill_name`` and ``params_type`` and
+    implement ``plan(inputs) -> list[Phase]``."""
+
+    skill_name = "skill"
+    params_type: type = object
+
+    def __init__(self, name: str, params_key: str):
+        if not name:
+            raise ConfigError("every skill leaf needs a name")
+        if not params_key or not params_key.startswith("/"):
+            raise ConfigError(f"params_key must be an absolute blackboard key, got {params_key!r}")
+        super().__init__(name=name)
+        self.params_key = params_key
+        self.blackboard = self.attach_blackboard_client(name=name)
+        self.blackboard.register_key(key=params_key, access=Access.READ)
+        self.blackboard.register_key(key=OBS_FRAME_KEY, access=Access.READ)
+        self.blackboard.register_key(key=OBS_MASK_KEY, access=Access.READ)
+        self.blackboard.register_key(key=SKILL_RESULT_KEY, access=Access.WRITE)
+        self.backend: RobotBackend | None = None
+        self.motion: MotionPlanner | None = None
+        self._runner: PhaseRunner | None = None
+        self._failure: str = ""
+        self._start_time_s = 0.0
+        self._caught_cloth = False
+        self._phase_steps = 0
+        self._tracked_phase = None
+        self.tracking: list[TrackingSample] = []
+        self.last_plan_labels: tuple[str, ...] = ()
+
+    # ---- dependency injection ------------------------------------------------------------
+    def setup(self, **kwargs) -> None:
+        missing = [k for k in REQUIRED_DEPENDENCIES if kwargs.get(k) is None]
+        if missing:
+            raise ConfigError(f"skill leaf {self.name!r} needs {', '.join(missing)} passed to tree.setup(...)")
+        self.backend = kwargs["backend"]
+        self.motion = MotionPlanner(kwargs["dual_arm"], kwargs["ik"], kwargs["planner"], kwargs["clearance"])
+
+    # ---- to implement ----------------------------------------------------------------------
+    def plan(self, inputs: SkillInputs) -> list:
+        raise NotImplementedError
+
+    # ---- py_trees hooks ---------------------------------------------------------------------
+    def initialise(self) -> None:
+        if self.backend is None or self.motion is None:
+            raise ConfigError(f"skill leaf {self.name!r} was ticked before setup(backend=..., ...)")
+        self._failure = ""
+        self._caught_cloth = False
+        self._runner = None
+        self.tracking = []
+        self._tracked_phase = None
+        self._start_time_s = self.backend.time_s()
+        phases = self._guarded(lambda: self.plan(self._read_inputs()))
+        if self._failure:
+            return
+        self.last_plan_labels = tuple(p.label for p in phases)
+        self._runner = PhaseRunner(self.backend, phases)
+        self._guarded(self._runner.start)
+        self._note_phase()
+        if self._failure:
+            self._abort_motion()
+
+    def update(self) -> Status:
+        if self._failure:
+            return self._finish(False)
+        running = self._guarded(self._runner.tick)
+        self._note_phase()
+        if self._failure:
+            self._abort_motion()
+            return self._finish(False)
+        self._record_tracking()
+        if running:
+            return Status.RUNNING
+        return self._finish(True)
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status == Status.INVALID and self._runner is not None and not self._runner.finished:
+            self._abort_motion()
+            self._write_result(False, f"interrupted by a higher-priority branch"
+                                      f" during {self._runner.current.label if self._runner.current else 'start'}")
+            self._runner = None
+
+    # ---- helpers ----------------------------------------------------------------------------
+    def _read_inputs(self) -> SkillInputs:
+        bb = self.blackboard
+        if not bb.exists(self.params_key):
+            raise InvalidSkillInput(f"no parameters at blackboard key {self.params_key}")
+        params = bb.get(self.params_key)
+        if not isinstance(params, self.params_type):
+            raise InvalidSkillInput(f"{self.params_key} holds {type(params).__name__}, "
+                                    f"{self.skill_name} needs {self.params_type.__name__}")
+        if not bb.exists(OBS_FRAME_KEY):
+            raise InvalidSkillInput(f"no observation at blackboard key {OBS_FRAME_KEY}")
+        frame = bb.get(OBS_FRAME_KEY)
+        if not isinstance(frame, RGBDFrame):
+            raise InvalidSkillInput(f"{OBS_FRAME_KEY} holds {type(frame).__name__}, not an RGBDFrame")
+        mask = bb.get(OBS_MASK_KEY) if bb.exists(OBS_MASK_KEY) else None
+        q = np.asarray(self.backend.joint_positions_rad(), dtype=float).copy()
+        return SkillInputs(params, frame, None if mask is None else np.asarray(mask, dtype=bool), q)
+
+    def _guarded(self, fn):
+        """Run planning/execution code, turning deliberate errors into a failure reason."""
+        try:
+            return fn()
+        except SkillFailure as e:
+            self._failure = e.reason
+        except UnreachablePose as e:
+            self._failure = UnreachableGrasp(str(e)).reason
+        except TrajectoryRefused as e:
+            self._failure = ClearanceRefused(str(e)).reason
+        except FabricFoldError as e:
+            self._failure = InvalidSkillInput(str(e)).reason
+        return False
+
+    def _note_phase(self) -> None:
+        if self._runner is not None:
+            self._caught_cloth = self._caught_cloth or self._runner.caught_cloth
+
+    def _record_tracking(self) -> None:
+        current = self._runner.last_stepped if self._runner else None
+        if not isinstance(current, Move):
+            self._tracked_phase = None
+            return
+        if current is not self._tracked_phase:
+            self._tracked_phase, self._phase_steps = current, 0
+        self._phase_steps += 1
+        t = self._phase_steps * self.backend.control_period_s
+        traj = current.trajectory
+        commanded = traj.positions_at(min(t, traj.duration_s))
+        measured = self.backend.joint_positions_rad()
+        err = self.motion.tool_distance_m(commanded, measured)
+        self.tracking.append(TrackingSample(current.label, t, err))
+
+    @property
+    def max_tracking_error_m(self) -> float:
+        return max((s.error_m for s in self.tracking), default=0.0)
+
+    def _abort_motion(self) -> None:
+        self.backend.stop()
+        for arm in ARMS:
+            self.backend.open_gripper(arm)
+
+    def _finish(self, success: bool) -> Status:
+        self._write_result(success, "" if success else self._failure)
+        self._runner = None
+        return Status.SUCCESS if success else Status.FAILURE
+
+    def _write_result(self, success: bool, reason: str) -> None:
+        self.blackboard.set(SKILL_RESULT_KEY, SkillResult(
+            skill=self.skill_name, success=success, reason=reason,
+            duration_s=float(self.backend.time_s() - self._start_time_s),
+            caught_cloth=self._caught_cloth))

@@ -1,0 +1,117 @@
+"""Typed settings of the primitives, with defaults calibrated from the peer systems
+(``shared/reference/peer-primitives.md``) and the Gen3 reach facts (``gen3-and-gripper.md``).
+
+Heights are of the tool pinch point above the table (m); widths are between the two grippers (m).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from kinematics.errors import ConfigError
+from skills.geometry import GraspGeometryConfig
+
+
+def _require_positive(cfg, *names: str) -> None:
+    for n in names:
+        v = getattr(cfg, n)
+        if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+            raise ConfigError(f"{type(cfg).__name__}.{n} must be positive and finite, got {v!r}")
+
+
+@dataclass(frozen=True)
+class GraspMotionConfig:
+    """Approach and grasp motions shared by every primitive."""
+
+    geometry: GraspGeometryConfig = field(default_factory=GraspGeometryConfig)
+    approach_height_m: float = 0.08  # pre-grasp this far above the grasp point, then straight down
+    retreat_to_start: bool = True  # end where the skill began, out of the overhead camera's view
+    settle_s: float = 1.0  # after the last release: let the cloth come to rest (ends early if settled)
+
+    def __post_init__(self):
+        _require_positive(self, "approach_height_m", "settle_s")
+
+
+@dataclass(frozen=True)
+class FlingConfig:
+    """Fling: grasp two points, lift, stretch until taut (front camera), lift clear, swing, release.
+
+    Defaults: lift 0.3 m and ~2-3 cm stretch steps until the midpoint stops moving (FlingBot /
+    Cloth Funnels), width <= 0.7 m, swing 0.3 m forward then 0.25 m back while lowering to 6 cm
+    (peer sims: 0.6-0.8 m/s, real 0.25-0.6 m widths). A straight-down Gen3 tool tops out near
+    0.57 m, so above ``tilt_above_m`` the grippers lean inward by ``fling_tilt_rad``.
+    """
+
+    grasp: GraspMotionConfig = field(default_factory=GraspMotionConfig)
+    lift_height_m: float = 0.30
+    min_width_m: float = 0.20  # arm-arm clearance near the centre with the wrist constraint
+    max_width_m: float = 0.70
+    stretch_step_m: float = 0.03
+    taut_sag_m: float = 0.025  # top edge midpoint this close to the grippers' line = stretched
+    sag_settled_m: float = 0.01  # ... or the sag changed less than this over one step
+    fling_height_m: float = 0.62
+    tilt_above_m: float = 0.50
+    fling_tilt_rad: float = 0.6  # inward lean of the tool for the high part of the fling
+    center_x_m: float = 0.0  # where the fling happens (world), between the arms
+    start_y_m: float = -0.05
+    forward_y_sign: float = 1.0  # swing toward +y (away from the front camera side is -y)
+    swing_forward_m: float = 0.30
+    swing_back_m: float = 0.25
+    release_height_m: float = 0.06
+    front_camera: str = "front"
+
+    def __post_init__(self):
+        _require_positive(self, "lift_height_m", "min_width_m", "max_width_m", "stretch_step_m",
+                          "taut_sag_m", "sag_settled_m", "fling_height_m", "swing_forward_m",
+                          "swing_back_m", "release_height_m")
+        if self.min_width_m >= self.max_width_m:
+            raise ConfigError(f"FlingConfig.min_width_m {self.min_width_m} must be below max_width_m {self.max_width_m}")
+        if abs(self.forward_y_sign) != 1.0:
+            raise ConfigError(f"FlingConfig.forward_y_sign must be +1 or -1, got {self.forward_y_sign}")
+
+
+@dataclass(frozen=True)
+class PickPlaceConfig:
+    """Lift 0.15-0.25 m, place about 5 cm above the table (peer-primitives.md)."""
+
+    grasp: GraspMotionConfig = field(default_factory=GraspMotionConfig)
+    lift_height_m: float = 0.18
+    place_height_m: float = 0.04
+
+    def __post_init__(self):
+        _require_positive(self, "lift_height_m", "place_height_m")
+
+
+@dataclass(frozen=True)
+class PickDragConfig:
+    """One arm pins a point near the mask centre, the other drags its point away along
+    centre -> point at grasp height (plus ``drag_lift_m`` so the fingertips clear the table)."""
+
+    grasp: GraspMotionConfig = field(default_factory=GraspMotionConfig)
+    drag_distance_m: float = 0.20
+    min_drag_distance_m: float = 0.05  # shorten toward this when the full drag is out of reach
+    drag_lift_m: float = 0.02
+    release_lift_m: float = 0.06
+
+    def __post_init__(self):
+        _require_positive(self, "drag_distance_m", "min_drag_distance_m", "release_lift_m")
+        if self.min_drag_distance_m > self.drag_distance_m:
+            raise ConfigError("PickDragConfig.min_drag_distance_m must not exceed drag_distance_m")
+
+
+@dataclass(frozen=True)
+class FoldConfig:
+    """Two pick & places at once; lift 0.25 m as Cloth Funnels' fold."""
+
+    grasp: GraspMotionConfig = field(default_factory=GraspMotionConfig)
+    lift_height_m: float = 0.20
+    place_height_m: float = 0.03
+    arc_fraction: float = 0.5  # peak of the carry arc at this fraction of the pick -> place path
+
+    def __post_init__(self):
+        _require_positive(self, "lift_height_m", "place_height_m", "arc_fraction")
+
+
+__all__ = [
+    "GraspMotionConfig", "FlingConfig", "PickPlaceConfig", "PickDragConfig", "FoldConfig"]

@@ -1,0 +1,189 @@
+"""Fling (both arms): approach, grasp, lift, stretch until taut, lift clear, swing forward then
+back while lowering, release.
+
+Stretching is closed-loop: after each widening step the front camera's image says how far the
+cloth's top edge sags between the grippers (``skills.taut``); the stretch stops when it is flat,
+when it stops changing, or at ``max_width_m``. The high part of the fling is planned afterwards,
+from where the arms actually are.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from kinematics.pose import Pose
+from skills.approach import approach_and_grasp, move, release_and_retreat
+from skills.base import SkillInputs, SkillLeaf
+from skills.config import FlingConfig
+from skills.geometry import resolve_line_grasp
+from skills.motion import MotionPlanner
+from skills.params import LineGraspParams
+from skills.phases import CheckHolding, Hold, Replan
+from skills.taut import SagConfig, SagMeasurement, measure_sag
+
+_ARMS = ("left", "right")
+
+
+def _line_targets(motion: MotionPlanner, width_m: float, y_m: float, z_m: float, phi_rad: float,
+                  center_x_m: float) -> dict[str, Pose]:
+    """Both tools on a line parallel to x (left arm on the -x side), ``width_m`` apart."""
+    da = motion.dual_arm
+    return {"left": Pose([center_x_m - width_m / 2, y_m, z_m], da.grasp_rotation("left", phi_rad)),
+            "right": Pose([center_x_m + width_m / 2, y_m, z_m], da.grasp_rotation("right", phi_rad))}
+
+
+def _tilt_for(z_m: float, cfg: FlingConfig) -> float:
+    # Negative phi leans the tool axis toward +x_base, i.e. inward toward the other arm.
+    return -cfg.fling_tilt_rad if z_m > cfg.tilt_above_m else 0.0
+
+
+@dataclass
+class StretchLog:
+    widths_m: list[float] = field(default_factory=list)
+    sags_m: list[float] = field(default_factory=list)
+    stop_reason: str = ""
+
+
+def plan_swing(motion: MotionPlanner, q_now: np.ndarray, width_m: float, q_home: np.ndarray,
+               cfg: FlingConfig) -> list:
+    """From the stretched pose: lift clear, swing forward, back while lowering, release, retreat."""
+    fwd = cfg.forward_y_sign
+    y0, h = cfg.start_y_m, cfg.fling_height_m
+    tilt = _tilt_for(h, cfg)
+    high = _line_targets(motion, width_m, y0, h, tilt, cfg.center_x_m)
+    forward = _line_targets(motion, width_m, y0 + fwd * cfg.swing_forward_m, h, tilt, cfg.center_x_m)
+    # A via point halfway down the back swing keeps the tools near the intended arc (joint-space
+    # interpolation between the ends bows upward by ~10 cm otherwise).
+    mid_z = 0.5 * (h + cfg.release_height_m)
+    mid = _line_targets(motion, width_m, y0, mid_z, _tilt_for(mid_z, cfg), cfg.center_x_m)
+    low = _line_targets(motion, width_m, y0 - fwd * cfg.swing_back_m, cfg.release_height_m, 0.0, cfg.center_x_m)
+    q_high, q_fwd, q_mid, q_low = motion.chain(q_now, [high, forward, mid, low])
+    phases = [move(motion, q_now, [q_high], "lift clear of table"),
+              Hold(0.3, until_settled=False, label="hang"),
+              move(motion, q_high, [q_fwd, q_mid, q_low], "swing")]
+    return phases + release_and_retreat(motion, q_low, _ARMS, q_home, cfg.grasp).phases
+
+
+class StretchUntilTaut:
+    """Widen the grasp in ``stretch_step_m`` steps until the front camera sees the cloth taut."""
+
+    label = "stretch"
+
+    def __init__(self, motion: MotionPlanner, cfg: FlingConfig, width_m: float, y_m: float, z_m: float,
+                 sag_cfg: SagConfig = SagConfig(), log: StretchLog | None = None):
+        self.motion, self.cfg, self.sag_cfg = motion, cfg, sag_cfg
+        self.width_m, self.y_m, self.z_m = width_m, y_m, z_m
+        self.log = log if log is not None else StretchLog()
+        self._moving = False
+
+    def _measure(self, backend) -> SagMeasurement:
+        q = backend.joint_positions_rad()
+        tools = self.motion.tool_positions_m(q)
+        frame = backend.capture(self.cfg.front_camera)
+        return measure_sag(frame, tools["left"], tools["right"], self.sag_cfg)
+
+    def _taut(self, sag_m: float) -> str:
+        if sag_m <= self.cfg.taut_sag_m:
+            return f"taut: sag {sag_m * 100:.1f} cm"
+        sags = self.log.sags_m
+        # "Stopped changing" only counts once the edge is nearly straight: a very slack edge also
+        # changes little per step.
+        if len(sags) >= 2 and abs(sags[-2] - sag_m) < self.cfg.sag_settled_m and sag_m < 4 * self.cfg.taut_sag_m:
+            return f"sag settled at {sag_m * 100:.1f} cm"
+        if self.width_m >= self.cfg.max_width_m - 1e-9:
+            return f"max width {self.cfg.max_width_m:.2f} m (sag {sag_m * 100:.1f} cm)"
+        return ""
+
+    def _step(self, backend) -> bool:
+        """Measure; if not taut start the next widening. True when the stretch is over."""
+        sag = self._measure(backend).sag_m
+        self.log.widths_m.append(self.width_m)
+        self.log.sags_m.append(sag)
+        reason = self._taut(sag)
+        if reason:
+            self.log.stop_reason = reason
+            return True
+        self.width_m = min(self.width_m + self.cfg.stretch_step_m, self.cfg.max_width_m)
+        q = backend.joint_positions_rad()
+        targets = _line_targets(self.motion, self.width_m, self.y_m, self.z_m, _tilt_for(self.z_m, self.cfg),
+                                self.cfg.center_x_m)
+        q_goal = self.motion.solve(targets, q)
+        backend.execute(self.motion.trajectory(q, [q_goal]))
+        return False
+
+    def start(self, backend):
+        self._moving = not self._step(backend)
+        return ()
+
+    def done(self, backend):
+        if not self._moving:
+            return True
+        if backend.busy:
+            return False
+        self._moving = not self._step(backend)
+        return not self._moving
+
+
+@dataclass(frozen=True)
+class FlingPlan:
+    phases: list
+    grasp_px: dict  # arm -> (u, v)
+    grasp_m: dict  # arm -> (3,)
+    start_width_m: float
+
+
+def plan_fling(motion: MotionPlanner, inputs: SkillInputs, cfg: FlingConfig = FlingConfig(),
+               log: StretchLog | None = None) -> FlingPlan:
+    """The whole fling as phases. Raises ``UnreachablePose`` / ``TrajectoryRefused`` /
+    ``PerceptionError`` before anything moves."""
+    params: LineGraspParams = inputs.params
+    da = motion.dual_arm
+    bases = {arm: da.base_pose(arm).position_m for arm in _ARMS}
+    grasp = resolve_line_grasp(inputs.frame, params, inputs.mask, bases, cfg.grasp.geometry)
+    poses = {arm: Pose(pt, da.grasp_rotation(arm, params.wrist_rad)) for arm, (_, pt) in grasp.items()}
+    got = approach_and_grasp(motion, inputs.q_start_rad, poses, cfg.grasp)
+
+    gap = float(np.linalg.norm(grasp["left"][1][:2] - grasp["right"][1][:2]))
+    width0 = float(np.clip(gap, cfg.min_width_m, cfg.max_width_m))
+    lifted = {arm: Pose(p.position_m + [0, 0, cfg.lift_height_m - p.position_m[2]], p.rotation)
+              for arm, p in poses.items()}
+    stretch_start = _line_targets(motion, width0, cfg.start_y_m, cfg.lift_height_m,
+                                  _tilt_for(cfg.lift_height_m, cfg), cfg.center_x_m)
+    q_lift, q_stretch = motion.chain(got.q_end_rad, [lifted, stretch_start])
+    # Validate the high part now (at the starting width) so an unreachable fling fails before
+    # any motion; it is re-planned from the real stretched pose after the stretch.
+    plan_swing(motion, q_stretch, width0, inputs.q_start_rad, cfg)
+
+    stretch = StretchUntilTaut(motion, cfg, width0, cfg.start_y_m, cfg.lift_height_m, log=log)
+
+    def swing_from_here(backend):
+        return plan_swing(motion, backend.joint_positions_rad(), stretch.width_m, inputs.q_start_rad, cfg)
+
+    phases = got.phases + [
+        move(motion, got.q_end_rad, [q_lift], "lift"),
+        CheckHolding(_ARMS),
+        move(motion, q_lift, [q_stretch], "to fling line"),
+        stretch,
+        Replan(swing_from_here, label="plan swing"),
+    ]
+    return FlingPlan(phases, {a: tuple(g[0]) for a, g in grasp.items()},
+                     {a: g[1] for a, g in grasp.items()}, width0)
+
+
+class Fling(SkillLeaf):
+    """py_trees leaf: ``Fling(name, params_key)``; parameters are ``LineGraspParams``."""
+
+    skill_name = "fling"
+    params_type = LineGraspParams
+
+    def __init__(self, name: str, params_key: str, config: FlingConfig | None = None):
+        super().__init__(name, params_key)
+        self.config = config or FlingConfig()
+        self.stretch_log = StretchLog()
+        self.last_plan: FlingPlan | None = None
+
+    def plan(self, inputs: SkillInputs) -> list:
+        self.stretch_log = StretchLog()
+        self.last_plan = plan_fling(self.motion, inputs, self.config, self.stretch_log)
+        return self.last_plan.phases

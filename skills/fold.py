@@ -1,0 +1,76 @@
+"""Fold (both arms at once): two simultaneous pick & places, each along an arc over the fold line."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kinematics.pose import Pose
+from skills.approach import approach_and_grasp, move, release_and_retreat
+from skills.backend import ARMS
+from skills.base import SkillInputs, SkillLeaf
+from skills.config import FoldConfig
+from skills.errors import InvalidSkillInput
+from skills.geometry import assign_arms, grasp_point_m, place_point_m
+from skills.motion import MotionPlanner
+from skills.params import FoldParams
+from skills.phases import CheckHolding
+
+
+@dataclass(frozen=True)
+class FoldPlan:
+    phases: list
+    pick_m: dict  # arm -> (3,)
+    place_m: dict  # arm -> (3,)
+
+
+def plan_fold(motion: MotionPlanner, inputs: SkillInputs, cfg: FoldConfig = FoldConfig()) -> FoldPlan:
+    params: FoldParams = inputs.params
+    if len(params.picks_px) != 2 or len(params.places_px) != 2:
+        raise InvalidSkillInput(f"a fold needs two picks and two places, got {len(params.picks_px)} and "
+                                f"{len(params.places_px)}")
+    da = motion.dual_arm
+    picks = np.stack([grasp_point_m(inputs.frame, p, cfg.grasp.geometry) for p in params.picks_px])
+    places = np.stack([place_point_m(inputs.frame, p, cfg.place_height_m) for p in params.places_px])
+    which = assign_arms(picks, {arm: da.base_pose(arm).position_m for arm in ARMS})
+    rot = {arm: da.grasp_rotation(arm, 0.0) for arm in ARMS}
+    pick = {arm: Pose(picks[i], rot[arm]) for arm, i in which.items()}
+    place = {arm: Pose(places[i], rot[arm]) for arm, i in which.items()}
+    got = approach_and_grasp(motion, inputs.q_start_rad, pick, cfg.grasp)
+
+    # The held edge travels an arc over the fold line: up, over at the arc's peak, then down onto
+    # the place point, so the folded half turns over instead of being dragged.
+    def waypoint(arm, frac, z):
+        p = pick[arm].position_m + frac * (place[arm].position_m - pick[arm].position_m)
+        return Pose([p[0], p[1], z], rot[arm])
+    span = max(float(np.linalg.norm(place[a].position_m[:2] - pick[a].position_m[:2])) for a in ARMS)
+    peak_z = max(cfg.lift_height_m, 0.5 * span)
+    f = cfg.arc_fraction
+    steps = [{a: waypoint(a, 0.0, 0.5 * peak_z) for a in ARMS},
+             {a: waypoint(a, f, peak_z) for a in ARMS},
+             {a: waypoint(a, 1.0, 0.5 * peak_z) for a in ARMS},
+             dict(place)]
+    q_up, q_peak, q_over, q_down = motion.chain(got.q_end_rad, steps)
+    done = release_and_retreat(motion, q_down, ARMS, inputs.q_start_rad, cfg.grasp)
+    phases = got.phases + [
+        move(motion, got.q_end_rad, [q_up], "lift"),
+        CheckHolding(ARMS),
+        move(motion, q_up, [q_peak, q_over, q_down], "fold over"),
+    ] + done.phases
+    return FoldPlan(phases, {a: pick[a].position_m for a in ARMS}, {a: place[a].position_m for a in ARMS})
+
+
+class Fold(SkillLeaf):
+    """py_trees leaf: ``Fold(name, params_key)``; parameters are ``FoldParams``."""
+
+    skill_name = "fold"
+    params_type = FoldParams
+
+    def __init__(self, name: str, params_key: str, config: FoldConfig | None = None):
+        super().__init__(name, params_key)
+        self.config = config or FoldConfig()
+        self.last_plan: FoldPlan | None = None
+
+    def plan(self, inputs: SkillInputs) -> list:
+        self.last_plan = plan_fold(self.motion, inputs, self.config)
+        return self.last_plan.phases

@@ -1,0 +1,73 @@
+"""Tool targets -> joint waypoints (IK, warm-started along the path) -> checked trajectories.
+
+The one place skills touch the kinematics layer. Every trajectory it returns has passed the
+clearance check; every IK failure surfaces as ``UnreachablePose`` naming the arm and target.
+"""
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from kinematics.errors import TrajectoryRefused, UnreachablePose
+from kinematics.pose import Pose
+from skills.backend import ARMS
+
+ToolTargets = Mapping[str, Pose]  # arm -> tool pose; arms left out keep their joints
+
+
+class MotionPlanner:
+    """Wraps the injected ``dual_arm``, ``ik``, ``planner`` and ``clearance`` objects."""
+
+    def __init__(self, dual_arm, ik, planner, clearance):
+        self.dual_arm = dual_arm
+        self.ik = ik
+        self.planner = planner
+        self.clearance = clearance
+
+    # ---- kinematics -------------------------------------------------------------------------
+    def solve(self, targets: ToolTargets, q_seed_rad: np.ndarray) -> np.ndarray:
+        """14-vector reaching ``targets``; each arm warm-starts from its joints in ``q_seed_rad``."""
+        q = np.array(q_seed_rad, dtype=float)
+        for arm, pose in targets.items():
+            sl = self.dual_arm.arm_slice(arm)
+            result = self.ik.solve(arm, pose, q[sl])
+            if not result.success:
+                raise UnreachablePose(arm, pose.position_m, result.position_error_m, result.reason)
+            q[sl] = result.q_rad
+        return q
+
+    def chain(self, q_start_rad: np.ndarray, steps: Sequence[ToolTargets]) -> list[np.ndarray]:
+        """Joint waypoints for successive tool targets, each solve seeded by the previous one so
+        the arm stays on one IK branch."""
+        out, q = [], np.asarray(q_start_rad, dtype=float)
+        for targets in steps:
+            q = self.solve(targets, q)
+            out.append(q)
+        return out
+
+    def tool_positions_m(self, q_rad: np.ndarray) -> dict[str, np.ndarray]:
+        q = np.asarray(q_rad, dtype=float)
+        return {arm: self.dual_arm.fk(arm, q[self.dual_arm.arm_slice(arm)]).position_m for arm in ARMS}
+
+    def tool_distance_m(self, q_a_rad: np.ndarray, q_b_rad: np.ndarray) -> float:
+        """The larger of the two arms' tool position differences between two configurations."""
+        a, b = self.tool_positions_m(q_a_rad), self.tool_positions_m(q_b_rad)
+        return max(float(np.linalg.norm(a[arm] - b[arm])) for arm in ARMS)
+
+    # ---- trajectories -----------------------------------------------------------------------
+    def trajectory(self, q_start_rad: np.ndarray, waypoints: Sequence[np.ndarray]):
+        """A time-optimal trajectory from ``q_start_rad`` through ``waypoints``, clearance-checked.
+
+        Raises ``TrajectoryRefused`` if the planner or the clearance check refuses it.
+        """
+        path = [np.asarray(q_start_rad, dtype=float)] + [np.asarray(w, dtype=float) for w in waypoints]
+        traj = self.planner.plan_waypoints(path)
+        self.check_clearance(traj)
+        return traj
+
+    def check_clearance(self, traj) -> None:
+        report = self.clearance.check(traj)
+        ok = getattr(report, "ok", report if isinstance(report, bool) else True)
+        if not ok:
+            raise TrajectoryRefused(getattr(report, "reason", "") or f"clearance check refused: {report}")

@@ -1,0 +1,89 @@
+"""Pick & place (one arm, the one that reaches both points better): grasp, lift, carry, lower, release."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kinematics.errors import UnreachablePose
+from kinematics.pose import Pose
+from skills.approach import approach_and_grasp, at_height, move, release_and_retreat
+from skills.backend import ARMS
+from skills.base import SkillInputs, SkillLeaf
+from skills.config import PickPlaceConfig
+from skills.errors import InvalidSkillInput
+from skills.geometry import grasp_point_m, place_point_m
+from skills.motion import MotionPlanner
+from skills.params import PickPlaceParams
+from skills.phases import CheckHolding
+
+
+@dataclass(frozen=True)
+class PickPlacePlan:
+    phases: list
+    arm: str
+    pick_m: np.ndarray
+    place_m: np.ndarray
+
+
+def plan_pick_place(motion: MotionPlanner, inputs: SkillInputs,
+                    cfg: PickPlaceConfig = PickPlaceConfig()) -> PickPlacePlan:
+    params: PickPlaceParams = inputs.params
+    if params.arm is not None and params.arm not in ARMS:
+        raise InvalidSkillInput(f"arm must be one of {ARMS} or None, got {params.arm!r}")
+    da = motion.dual_arm
+    pick_m = grasp_point_m(inputs.frame, params.pick_px, cfg.grasp.geometry)
+    place_m = place_point_m(inputs.frame, params.place_px, cfg.place_height_m)
+    rot = {arm: da.grasp_rotation(arm, params.wrist_rad) for arm in ARMS}
+    arms = (params.arm,) if params.arm else ARMS
+    places = {arm: Pose(place_m, rot[arm]) for arm in arms}
+    arm = choose_arm(motion, pick_m, places, rot, inputs.q_start_rad, arms)
+    pick = Pose(pick_m, rot[arm])
+    got = approach_and_grasp(motion, inputs.q_start_rad, {arm: pick}, cfg.grasp)
+    lift_z = max(pick_m[2], place_m[2]) + cfg.lift_height_m
+    up, over, down = ({arm: at_height(pick, lift_z)}, {arm: at_height(places[arm], lift_z)}, {arm: places[arm]})
+    q_up, q_over, q_down = motion.chain(got.q_end_rad, [up, over, down])
+    done = release_and_retreat(motion, q_down, (arm,), inputs.q_start_rad, cfg.grasp)
+    phases = got.phases + [
+        move(motion, got.q_end_rad, [q_up], "lift"),
+        CheckHolding((arm,)),
+        move(motion, q_up, [q_over], "carry"),
+        move(motion, q_over, [q_down], "lower"),
+    ] + done.phases
+    return PickPlacePlan(phases, arm, pick_m, place_m)
+
+
+def choose_arm(motion: MotionPlanner, pick_m: np.ndarray, places: dict[str, Pose], rot: dict[str, np.ndarray],
+               q_start: np.ndarray, arms=ARMS) -> str:
+    """The arm that reaches both points with the most margin: among arms whose IK solves pick and
+    place, the one whose farther point is nearer its base. Raises the closest miss if none can."""
+    best, best_score, misses = None, np.inf, []
+    for arm in arms:
+        try:
+            motion.chain(q_start, [{arm: Pose(pick_m, rot[arm])}, {arm: places[arm]}])
+        except UnreachablePose as e:
+            misses.append(e)
+            continue
+        base = motion.dual_arm.base_pose(arm).position_m[:2]
+        score = max(np.linalg.norm(pick_m[:2] - base), np.linalg.norm(places[arm].position_m[:2] - base))
+        if score < best_score:
+            best, best_score = arm, score
+    if best is None:
+        raise min(misses, key=lambda e: e.residual_m)
+    return best
+
+
+class PickPlace(SkillLeaf):
+    """py_trees leaf: ``PickPlace(name, params_key)``; parameters are ``PickPlaceParams``."""
+
+    skill_name = "pick_place"
+    params_type = PickPlaceParams
+
+    def __init__(self, name: str, params_key: str, config: PickPlaceConfig | None = None):
+        super().__init__(name, params_key)
+        self.config = config or PickPlaceConfig()
+        self.last_plan: PickPlacePlan | None = None
+
+    def plan(self, inputs: SkillInputs) -> list:
+        self.last_plan = plan_pick_place(self.motion, inputs, self.config)
+        return self.last_plan.phases
