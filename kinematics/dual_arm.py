@@ -185,6 +185,19 @@ class DualArm:
         m = self._world_from_base[self.check_arm(arm)] * self.fk_base(q7, frame)
         return Pose(m.translation, m.rotation)
 
+    def tool_positions_m(self, arm: str, q7s) -> np.ndarray:
+        """World tool_frame positions (K, 3) for a batch of configurations (K, 7); no Pose objects,
+        for dense path checks."""
+        qs = np.asarray(q7s, dtype=float)
+        if qs.ndim != 2 or qs.shape[1] != ARM_DOF or not np.all(np.isfinite(qs)):
+            raise ConfigError(f"q7s must be a finite (K, {ARM_DOF}) array, got shape {qs.shape}")
+        wb = self._world_from_base[self.check_arm(arm)]
+        out = np.empty((qs.shape[0], 3))
+        for k, q in enumerate(qs):
+            pin.forwardKinematics(self.model, self._data, q)
+            out[k] = pin.updateFramePlacement(self.model, self._data, self.tool_frame_id).translation
+        return out @ wb.rotation.T + wb.translation
+
     def fk_frames(self, arm: str, q7, frames=None) -> dict[str, Pose]:
         """World poses of several frames at once (default: every link frame plus ``tool_frame``)."""
         q = self.check_q7(q7)

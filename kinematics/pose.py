@@ -7,6 +7,8 @@ import numpy as np
 
 from kinematics.errors import ConfigError
 
+_EYE3 = np.eye(3)
+
 
 def _as_vec3(v) -> np.ndarray:
     # ConfigError is a ValueError too, so callers catching ValueError keep working.
@@ -14,7 +16,7 @@ def _as_vec3(v) -> np.ndarray:
         a = np.asarray(v, dtype=float).reshape(3)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"pose position must be 3 numbers, got {v!r}") from exc
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ConfigError(f"pose position must be finite, got {a}")
     return a
 
@@ -32,9 +34,13 @@ class Pose:
             r = np.asarray(self.rotation, dtype=float).reshape(3, 3)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"pose rotation must be a 3x3 matrix, got {self.rotation!r}") from exc
-        if not np.all(np.isfinite(r)) or not np.allclose(r @ r.T, np.eye(3), atol=1e-6):
+        # hand-rolled checks: Poses are built thousands of times per plan, np.allclose/det dominate
+        ortho_err = float(np.abs(r @ r.T - _EYE3).max())
+        if not ortho_err <= 1e-6:  # also catches NaN/inf
             raise ConfigError("pose rotation must be a finite orthonormal 3x3 matrix")
-        if np.linalg.det(r) < 0:
+        det = (r[0, 0] * (r[1, 1] * r[2, 2] - r[1, 2] * r[2, 1]) - r[0, 1] * (r[1, 0] * r[2, 2] - r[1, 2] * r[2, 0])
+               + r[0, 2] * (r[1, 0] * r[2, 1] - r[1, 1] * r[2, 0]))
+        if det < 0:
             raise ConfigError("pose rotation must be a proper rotation (det +1), got a reflection")
         object.__setattr__(self, "rotation", r)
 
