@@ -43,7 +43,7 @@ def _fold_tree(name: str, fabric: str, steps, config: TreeConfig, leaves: SkillL
 
 
 def _only(tree: str, expected: str, fabric: str | None) -> str:
-    fabric = expected if fabric is None else fabric
+    fabric = expected if fabric is None else check_fabric(fabric)
     if fabric != expected:
         raise ConfigError(f"tree {tree!r} folds a {expected}, not a {fabric}; use --tree unfold for other fabrics")
     return fabric

@@ -14,7 +14,7 @@ import py_trees
 from py_trees.common import Access, Status
 
 from trees.keys import (ACTION_LOG_KEY, ACTIONS_KEY, ATTEMPT_KEY, FAILURE_REASON_KEY, FAILURES_IN_ROW_KEY,
-                        FOLDED_KEY, OBS_COVERAGE_KEY, SKILL_RESULT_KEY)
+                        FOLDED_KEY, OBS_COUNT_KEY, OBS_COVERAGE_KEY, SKILL_RESULT_KEY)
 
 
 @dataclass(frozen=True)
@@ -35,6 +35,7 @@ class ActionRecord:
     params: Any
     label: str
     coverage_before: float | None
+    observation_index: int  # /observation/count when the attempt ended: the "before" observation
     success: bool
     reason: str
     duration_s: float  # backend-clock seconds the skill took
@@ -124,7 +125,7 @@ class RecordAttempt(py_trees.decorators.Decorator):
         self.swallow_failure = swallow_failure
         self.backend = None
         self.bb = self.attach_blackboard_client(name=name)
-        for key in (ATTEMPT_KEY, SKILL_RESULT_KEY, OBS_COVERAGE_KEY):
+        for key in (ATTEMPT_KEY, SKILL_RESULT_KEY, OBS_COVERAGE_KEY, OBS_COUNT_KEY):
             self.bb.register_key(key, access=Access.READ)
         for key in (ACTIONS_KEY, FAILURES_IN_ROW_KEY, FAILURE_REASON_KEY, ACTION_LOG_KEY):
             self.bb.register_key(key, access=Access.WRITE)
@@ -150,7 +151,8 @@ class RecordAttempt(py_trees.decorators.Decorator):
             reason = "" if success else (result.reason or f"{attempt.primitive} failed")
             record = ActionRecord(index=actions, phase=attempt.phase, primitive=attempt.primitive,
                                   params=attempt.params, label=attempt.label,
-                                  coverage_before=_get(self.bb, OBS_COVERAGE_KEY, None), success=success,
+                                  coverage_before=_get(self.bb, OBS_COVERAGE_KEY, None),
+                                  observation_index=_get(self.bb, OBS_COUNT_KEY, 0), success=success,
                                   reason=reason, duration_s=float(result.duration_s), time_s=self._now())
             self.bb.set(ACTION_LOG_KEY, _get(self.bb, ACTION_LOG_KEY, ()) + (record,))
         else:

@@ -1,13 +1,15 @@
 """Fold sequences as py_trees subtrees: each step re-detects keypoints, plans from them and runs
 one skill, retried (re-observing) up to ``max_failures_in_row`` times before the tree fails.
 
-    fold sequence: <fabric>                 Sequence
-      fold step: <label>                    Retry
-        <label>: try                        Sequence
-          <label>: budget                   fails when the episode's action budget is spent
+    fold sequence (<fabric>)                Sequence
+      fold step (<label>)                   Retry
+        try <label>                         Sequence
+          budget before <label>             fails when the episode's action budget is spent
           observe before <label>
           record <label>                    counts/logs the attempt, passes its status up
-            <label>: plan and run           clear, plan from keypoints, run the skill
+            plan and run <label>            clear, plan from keypoints, run the skill
+
+Node names avoid ':' because Graphviz reads "a:b" as node a, port b.
 """
 from __future__ import annotations
 
@@ -54,16 +56,16 @@ def build_fold_sequence(fabric: str, steps: tuple[FoldStep, ...], leaves: SkillL
     children = []
     for step in steps:
         label = step.label
-        run = Seq(name=f"{label}: plan and run", memory=True, children=[
-            ClearAttempt(name=f"{label}: clear attempt"),
+        run = Seq(name=f"plan and run {label}", memory=True, children=[
+            ClearAttempt(name=f"clear attempt ({label})"),
             PlanFoldStep(name=f"plan {label}", step=step),
-            leaves.for_primitive(step.skill)(f"{step.skill}: {label}", PARAMS_KEYS[step.skill])])
-        attempt = Seq(name=f"{label}: try", memory=True, children=[
+            leaves.for_primitive(step.skill)(f"{step.skill} ({label})", PARAMS_KEYS[step.skill])])
+        attempt = Seq(name=f"try {label}", memory=True, children=[
             # Only the budget here: the Retry above counts this step's failures in a row.
-            BudgetGuard(name=f"{label}: budget", max_actions=config.max_actions, max_failures_in_row=10**9),
+            BudgetGuard(name=f"budget before {label}", max_actions=config.max_actions, max_failures_in_row=10**9),
             Observe(name=f"observe before {label}", fabric=fabric, masker=perception.masker,
                     detector=perception.detector),
             RecordAttempt(name=f"record {label}", child=run, swallow_failure=False)])
-        children.append(py_trees.decorators.Retry(name=f"fold step: {label}", child=attempt,
+        children.append(py_trees.decorators.Retry(name=f"fold step ({label})", child=attempt,
                                                   num_failures=config.max_failures_in_row))
-    return Seq(name=f"fold sequence: {fabric}", memory=True, children=children)
+    return Seq(name=f"fold sequence ({fabric})", memory=True, children=children)

@@ -173,4 +173,5 @@ def test_every_node_has_a_unique_explicit_name(factory, fabric):
     root = factory(fabric=fabric, leaves=fake_leaves(world), perception=fake_perception(world))
     names = [b.name for b in root.iterate()]
     assert len(names) == len(set(names)), sorted(n for n in names if names.count(n) > 1)
+    assert not [n for n in names if ":" in n]  # Graphviz would read "a:b" as node a, port b
     assert not any("-" in n and len(n) > 30 and n.count("-") >= 4 for n in names)  # no UUID names

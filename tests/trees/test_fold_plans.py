@@ -1,0 +1,65 @@
+import numpy as np
+import pytest
+
+from fakes import flat_towel_uv, flat_tshirt_uv, keypoint_set
+from trees.config import TowelFoldConfig, TshirtFoldConfig
+from trees.fold_plans import FoldPlanError, towel_half, tshirt_shoulders_to_waist, tshirt_sleeve
+
+SHIRT = TshirtFoldConfig()
+
+
+def test_sleeve_goes_onto_the_body_at_its_own_length():
+    uv = flat_tshirt_uv()
+    p = tshirt_sleeve(keypoint_set("tshirt", uv), "left", SHIRT)
+    shoulder, sleeve = np.array(uv["left_shoulder"]), np.array(uv["left_sleeve"])
+    assert p.pick_px == uv["left_sleeve"]
+    place = np.array(p.place_px)
+    assert np.linalg.norm(place - shoulder) == pytest.approx(np.linalg.norm(sleeve - shoulder))
+    # Aimed at 0.9 * hem midpoint + 0.1 * left hem corner = (31.2, 40):
+    aim = np.array([0.9 * 32 + 0.1 * 24, 40.0])
+    d1, d2 = (place - shoulder), (aim - shoulder)
+    assert d1[0] * d2[1] - d1[1] * d2[0] == pytest.approx(0, abs=1e-9) and np.dot(d1, d2) > 0
+    assert p.arm is None  # the skill picks the arm that reaches better
+
+
+def test_right_sleeve_is_mirrored():
+    uv = flat_tshirt_uv()
+    left = tshirt_sleeve(keypoint_set("tshirt", uv), "left", SHIRT)
+    right = tshirt_sleeve(keypoint_set("tshirt", uv), "right", SHIRT)
+    assert right.place_px[0] == pytest.approx(64 - left.place_px[0])
+    assert right.place_px[1] == pytest.approx(left.place_px[1])
+
+
+def test_shoulders_onto_the_waist():
+    uv = flat_tshirt_uv()
+    p = tshirt_shoulders_to_waist(keypoint_set("tshirt", uv), SHIRT)
+    # Left: hem (24, 40), shoulder (22, 12): pick hem + 0.95 * (-2, -28), place hem + 0.2 * (-2, -28).
+    assert p.picks_px[0] == pytest.approx((22.1, 13.4))
+    assert p.places_px[0] == pytest.approx((23.6, 34.4))
+    assert p.picks_px[1] == pytest.approx((41.9, 13.4))
+
+
+def test_missing_keypoint_names_it():
+    uv = flat_tshirt_uv()
+    del uv["left_sleeve"]
+    with pytest.raises(FoldPlanError, match="left_sleeve"):
+        tshirt_sleeve(keypoint_set("tshirt", uv), "left", SHIRT)
+    # The right sleeve step does not need the left sleeve.
+    tshirt_sleeve(keypoint_set("tshirt", uv), "right", SHIRT)
+
+
+def test_towel_halves_the_longer_side_first():
+    uv = flat_towel_uv()  # 40 px wide, 20 px tall
+    p = towel_half(keypoint_set("towel", uv), TowelFoldConfig(place_fraction=1.0))
+    assert p.picks_px == ((12.0, 14.0), (12.0, 34.0))  # left edge ...
+    assert p.places_px == ((52.0, 14.0), (52.0, 34.0))  # ... onto the right edge
+    tall = {"corner1": (20.0, 4.0), "corner2": (40.0, 4.0), "corner3": (40.0, 44.0), "corner4": (20.0, 44.0)}
+    q = towel_half(keypoint_set("towel", tall), TowelFoldConfig(place_fraction=0.95))
+    assert q.picks_px == ((20.0, 4.0), (40.0, 4.0))  # top edge onto the bottom edge
+    assert q.places_px == (pytest.approx((20.0, 42.0)), pytest.approx((40.0, 42.0)))
+
+
+def test_degenerate_towel_corners_refused():
+    same = {f"corner{i}": (10.0, 10.0) for i in range(1, 5)}
+    with pytest.raises(FoldPlanError, match="degenerate"):
+        towel_half(keypoint_set("towel", same), TowelFoldConfig())
