@@ -1,25 +1,134 @@
-"""``python -m executive.run --tree NAME``: run a FabricFold tree in the pybullet dry-run."""
+"""``python -m executive.run --tree NAME``: run a FabricFold tree in the pybullet dry-run.
+
+Prints one line per action and a summary; writes the tree dumps, ``trace.jsonl``, an overhead image
+per action, ``coverage.png`` and ``summary.json`` into ``--out``. Exit codes: 0 the tree succeeded,
+1 it failed (the summary says why), 2 bad usage (unknown tree, bad option value, missing weights),
+130 interrupted with Ctrl-C.
+"""
 from __future__ import annotations
 
 import argparse
 import sys
+import time
+from dataclasses import dataclass, replace
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Callable
 
-from trees.registry import UnknownTree, known_trees
+from kinematics.errors import ConfigError, FabricFoldError, MissingWeights
+from trees.config import FABRICS, PrimitivePolicyConfig, TreeConfig, UnfoldConfig
+from trees.registry import UnknownTree, default_fabric, factory, known_trees
+
+INITS = ("crumpled", "mild", "tucked_sleeve", "flat")
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+class UsageError(ConfigError):
+    """A command-line option is missing or out of range."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse would print the usage block and exit; we want one line
+        raise UsageError(message)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m executive.run", description=__doc__)
+    defaults = TreeConfig()
+    p = _Parser(prog="python -m executive.run", description=__doc__,
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--tree", default="fold_tshirt", help="tree to run: " + ", ".join(known_trees()))
+    p.add_argument("--fabric", choices=FABRICS, default=None, help="garment (default: the tree's own)")
+    p.add_argument("--init", choices=INITS, default="crumpled", help="seeded initial cloth state")
+    p.add_argument("--seed", type=int, default=defaults.seed, help="seeds the initial state and the Eq. 3 draws")
+    p.add_argument("--max-actions", type=int, default=defaults.unfold.max_actions,
+                   help="action budget for the whole episode (paper: 20)")
+    p.add_argument("--s1", type=float, default=defaults.unfold.policy.s1, help="Eq. 3 threshold S1")
+    p.add_argument("--s2", type=float, default=defaults.unfold.policy.s2, help="Eq. 3 threshold S2 / unfold gate")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<tree>-<UTC time>/)")
+    p.add_argument("--gui", action="store_true", help="show the pybullet GUI")
+    p.add_argument("--dump-only", action="store_true", help="write the tree dumps and exit without running")
+    p.add_argument("--keypoint-weights", type=Path, default=None,
+                   help="learned keypoint detector weights (default: the geometric heuristic)")
+    p.add_argument("--grasp-weights", type=Path, default=None,
+                   help="learned grasp-policy weights (default: the geometric baseline)")
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    if args.tree not in known_trees():
-        print(f"error: {UnknownTree(args.tree)}", file=sys.stderr)
-        return 2
-    print(f"error: tree {args.tree!r} is registered but the executive is not built yet", file=sys.stderr)
-    return 2
+@dataclass(frozen=True)
+class RunOptions:
+    tree: str
+    fabric: str
+    init: str
+    seed: int
+    out_dir: Path
+    gui: bool
+    dump_only: bool
+    config: TreeConfig
+    keypoint_weights: Path | None = None
+    grasp_weights: Path | None = None
+
+
+def parse_options(argv: list[str] | None) -> RunOptions:
+    """Validated options; raises UsageError / UnknownTree / ConfigError with a one-line message."""
+    a = build_parser().parse_args(argv)
+    if a.tree not in known_trees():
+        raise UnknownTree(a.tree)
+    fabric = a.fabric or default_fabric(a.tree)
+    if a.init == "tucked_sleeve" and fabric != "tshirt":
+        raise UsageError(f"--init tucked_sleeve needs a tshirt, not a {fabric}")
+    if a.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {a.seed}")
+    if a.max_actions < 1:
+        raise UsageError(f"--max-actions must be >= 1, got {a.max_actions}")
+    base = TreeConfig()
+    unfold = replace(base.unfold, max_actions=a.max_actions, policy=PrimitivePolicyConfig(s1=a.s1, s2=a.s2))
+    config = replace(base, seed=a.seed, unfold=unfold)
+    out = a.out or Path("runs") / f"{a.tree}-{datetime.now(timezone.utc):%Y%m%d-%H%M%S}"
+    return RunOptions(a.tree, fabric, a.init, a.seed, out, a.gui, a.dump_only, config, a.keypoint_weights,
+                      a.grasp_weights)
+
+
+@dataclass(frozen=True)
+class Services:
+    """How the executive gets its parts; the defaults are the real ones, tests inject fakes."""
+
+    perception: Callable[[RunOptions], object]  # -> trees.deps.PerceptionKit
+    leaves: Callable[[], object] | None  # -> trees.deps.SkillLeaves (None: the tree's default)
+    cell: Callable[[RunOptions, object], object]  # (options, perception) -> executive.cell.Cell
+    emit: Callable[[str], None] = print
+
+
+def _default_perception(options: RunOptions):
+    from executive.weights import perception_for
+
+    return perception_for(options.keypoint_weights, options.grasp_weights)
+
+
+def _default_cell(options: RunOptions, perception):
+    from executive.cell import CellRequest, build_sim_cell
+
+    return build_sim_cell(CellRequest(options.fabric, options.init, options.seed, options.gui), perception)
+
+
+def default_services() -> Services:
+    return Services(perception=_default_perception, leaves=None, cell=_default_cell)
+
+
+def main(argv: list[str] | None = None, services: Services | None = None) -> int:
+    services = services or default_services()
+    try:
+        options = parse_options(argv)
+        perception = services.perception(options)
+    except FabricFoldError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    from executive.episode import run_episode
+
+    try:
+        return run_episode(options, perception, services)
+    except FabricFoldError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_USAGE if isinstance(e, (ConfigError, MissingWeights)) else EXIT_FAILED
 
 
 if __name__ == "__main__":

@@ -1,0 +1,103 @@
+"""Builds the dry-run cell: the pybullet world in its seeded initial state, the kinematics the
+skills need, and the per-garment calibration (Eq. 1's flat pixel count, Eq. 4's d0).
+
+Calibration follows what a real cell does once per garment: capture it lying flat, take the mask's
+pixel count as the flat reference and the detected same-side keypoint distances as d0. When the
+detector misses a keypoint on the flat garment, d0 falls back to the garment model's flat
+keypoints (simulator geometry) and the summary says so.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Callable
+
+import numpy as np
+
+from kinematics.errors import FabricFoldError
+from trees.config import TreeConfig, tshirt_same_side_pairs
+from trees.deps import PerceptionKit
+from trees.policy import same_side_measures
+
+
+@dataclass(frozen=True)
+class CellRequest:
+    fabric: str
+    init: str
+    seed: int
+    gui: bool = False
+
+
+@dataclass(frozen=True)
+class Calibration:
+    flat_px: float
+    d0_m: dict = field(default_factory=dict)  # side -> metres
+    d0_source: str = "none"  # "flat capture", "garment model" or "none" (towel)
+
+
+@dataclass
+class Cell:
+    backend: object
+    setup_kwargs: dict
+    calibration: Calibration
+    initial_state: dict
+    ground_truth_coverage: Callable[[], float] | None = None
+    close: Callable[[], None] = lambda: None
+
+    def tree_config(self, config: TreeConfig, fabric: str) -> TreeConfig:
+        """``config`` with d0 replaced by this cell's calibration (T-shirt only)."""
+        if fabric != "tshirt" or not self.calibration.d0_m:
+            return config
+        d0 = self.calibration.d0_m
+        pairs = dict(config.unfold.same_side_pairs)
+        pairs["tshirt"] = tshirt_same_side_pairs(d0["left"], d0["right"])
+        return replace(config, unfold=replace(config.unfold, same_side_pairs=pairs))
+
+
+def _flat_d0(frame, mask, perception: PerceptionKit, world) -> tuple[dict, str]:
+    kps = perception.detector.detect(frame, mask, "tshirt")
+    probe = tshirt_same_side_pairs(1.0)
+    measured = {m.side: m.distance_m for m in same_side_measures(kps, frame.camera, probe)}
+    if set(measured) == {"left", "right"}:
+        return measured, "flat capture"
+    model = world.garment.keypoints
+    flat = world.flat_nodes_m()
+    d0 = {s: float(np.linalg.norm(flat[model[f"{s}_shoulder"], :2] - flat[model[f"{s}_sleeve"], :2]))
+          for s in ("left", "right")}
+    return d0, "garment model"
+
+
+def build_sim_cell(request: CellRequest, perception: PerceptionKit) -> Cell:
+    """The pybullet cell (imports the simulator and kinematics only when called)."""
+    from kinematics.dls import DlsIK
+    from kinematics.trajectory import TrajectoryPlanner
+    from perception.coverage import CoverageEstimator
+    from sim import PybulletWorld, TowelSpec, TShirtSpec, WorldConfig
+    from sim.states import InitialStates
+
+    try:
+        from kinematics.clearance import ClearanceChecker
+    except ImportError as e:
+        raise FabricFoldError(f"the dry-run needs kinematics.clearance.ClearanceChecker, which is not "
+                              f"available yet ({e})") from e
+
+    garment = TShirtSpec() if request.fabric == "tshirt" else TowelSpec()
+    world = PybulletWorld(WorldConfig(garment=garment, gui=request.gui))
+    try:
+        world.settle(1.0)
+        flat = world.capture("overhead")
+        flat_mask = perception.masker.mask(flat)
+        coverage = CoverageEstimator.from_flat_mask(flat_mask)
+        d0, source = _flat_d0(flat, flat_mask, perception, world) if request.fabric == "tshirt" else ({}, "none")
+        state = InitialStates().apply(world, request.init, request.seed)
+        dual_arm = world.dual_arm
+        ik = DlsIK(dual_arm)
+        kwargs = {"backend": world, "ik": ik, "planner": TrajectoryPlanner(dual_arm, ik=ik), "dual_arm": dual_arm,
+                  "clearance": ClearanceChecker(dual_arm), "coverage": coverage}
+    except BaseException:
+        world.close()
+        raise
+    return Cell(backend=world, setup_kwargs=kwargs,
+                calibration=Calibration(coverage.flat_px, d0, source),
+                initial_state={"name": state.name, "seed": state.seed, "mesh_coverage": state.coverage,
+                               "from_cache": state.from_cache},
+                ground_truth_coverage=world.mesh_coverage, close=world.close)

@@ -1,0 +1,120 @@
+"""One episode end to end: build the cell and the tree, dump the tree, tick it with the trace and
+the progress reporter attached, measure the final coverage, write the report files."""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict
+
+import numpy as np
+import py_trees
+
+from executive.loop import LoopConfig, run_loop
+from executive.progress import ProgressReporter
+from executive.report import plot_coverage, write_summary, write_tree_dumps
+from executive.trace import TraceRecorder
+from trees.keys import FAILURE_REASON_KEY, FOLDED_KEY, OBS_COVERAGE_KEY
+from trees.registry import factory
+
+EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+
+
+def _build_tree(options, perception, leaves_fn, config):
+    leaves = leaves_fn() if leaves_fn is not None else None
+    return factory(options.tree)(fabric=options.fabric, config=config, leaves=leaves, perception=perception)
+
+
+def _measure(cell, perception) -> tuple[float, np.ndarray]:
+    frame = cell.backend.capture("overhead")
+    mask = perception.masker.mask(frame)
+    return float(cell.setup_kwargs["coverage"].coverage(mask)), frame.rgb
+
+
+def run_episode(options, perception, services) -> int:
+    emit = services.emit
+    out = options.out_dir
+    out.mkdir(parents=True, exist_ok=True)
+    if options.dump_only:
+        root = _build_tree(options, perception, services.leaves, options.config)
+        files = write_tree_dumps(root, out)
+        emit(f"tree {options.tree!r} ({options.fabric}): wrote " + ", ".join(str(p) for p in files.values()))
+        return EXIT_OK
+
+    wall0 = time.perf_counter()
+    try:
+        cell = services.cell(options, perception)
+    except KeyboardInterrupt:
+        emit("interrupted while building the cell")
+        return EXIT_INTERRUPTED
+    setup_wall_s = time.perf_counter() - wall0
+    try:
+        return _run(options, perception, services, cell, setup_wall_s)
+    finally:
+        cell.close()
+
+
+def _run(options, perception, services, cell, setup_wall_s) -> int:
+    emit, out, backend = services.emit, options.out_dir, cell.backend
+    config = cell.tree_config(options.config, options.fabric)
+    root = _build_tree(options, perception, services.leaves, config)
+    dumps = write_tree_dumps(root, out)
+    tree = py_trees.trees.BehaviourTree(root)
+    tree.setup(**cell.setup_kwargs)
+    trace = TraceRecorder(out / "trace.jsonl", clock=backend.time_s)
+    trace.attach(tree)
+    progress = ProgressReporter(out, emit)
+    emit(f"{options.tree}: {options.fabric} from {options.init} (seed {options.seed}), "
+         f"initial mesh coverage {cell.initial_state.get('mesh_coverage', float('nan')):.3f}")
+    try:
+        result = run_loop(tree, backend, LoopConfig(), on_tick=progress.on_tick)
+    finally:
+        trace.flush()
+    if result.interrupted:
+        trace.write_event("interrupted", ticks=result.ticks)
+    trace.close()
+
+    storage = py_trees.blackboard.Blackboard.storage
+    try:
+        final_coverage, final_rgb = _measure(cell, perception)
+    except KeyboardInterrupt:
+        final_coverage, final_rgb = storage.get(OBS_COVERAGE_KEY, float("nan")), None
+    if final_rgb is not None:
+        progress.finish(final_coverage, final_rgb)
+    rows = progress.rows
+    initial = progress.observations.get(1, (None,))[0]
+    coverages = [initial] + [r.coverage_after for r in rows] if initial is not None else []
+    files = {k: p.name for k, p in dumps.items()}
+    files["trace"] = "trace.jsonl"
+    if coverages and all(c is not None for c in coverages):
+        plot_coverage(coverages, [r.success for r in rows], out / "coverage.png", config.unfold.policy.s1,
+                      config.unfold.policy.s2)
+        files["coverage_plot"] = "coverage.png"
+    folded = bool(storage.get(FOLDED_KEY, False))
+    unfold_rows = [r for r in rows if r.phase == "unfold"]
+    fold_rows = [r for r in rows if r.phase == "fold"]
+    summary = {
+        "tree": options.tree, "fabric": options.fabric, "init": options.init, "seed": options.seed,
+        "status": result.status, "folded": folded,
+        "failure_reason": storage.get(FAILURE_REASON_KEY, "") if result.status != "SUCCESS" else "",
+        "coverage_initial": initial, "coverage_final": final_coverage,
+        "coverage_after_unfold": (fold_rows[0].coverage_before if fold_rows else None),
+        "mesh_coverage_final": cell.ground_truth_coverage() if cell.ground_truth_coverage else None,
+        "actions": len(rows), "actions_succeeded": sum(r.success for r in rows),
+        "unfold_actions": len(unfold_rows), "fold_actions": len(fold_rows),
+        "wall_time_s": result.wall_time_s, "setup_wall_time_s": setup_wall_s,
+        "backend_time_s": result.backend_time_s, "ticks": result.ticks,
+        "initial_state": cell.initial_state, "calibration": asdict(cell.calibration),
+        "config": {"s1": config.unfold.policy.s1, "s2": config.unfold.policy.s2,
+                   "max_actions": config.unfold.max_actions, "seed": config.seed},
+        "perception": {"detector": getattr(perception.detector, "name", type(perception.detector).__name__),
+                       "grasp_policy": getattr(perception.grasp_policy, "name",
+                                               type(perception.grasp_policy).__name__)},
+        "action_log": [asdict(r) for r in rows], "files": files,
+    }
+    write_summary(summary, out / "summary.json")
+    emit(f"summary: {result.status}, coverage {initial if initial is None else round(initial, 3)} -> "
+         f"{final_coverage:.3f}, folded {'yes' if folded else 'no'}, {len(rows)} actions, "
+         f"{result.wall_time_s:.1f} s wall ({setup_wall_s:.1f} s setup), {result.backend_time_s:.1f} s simulated"
+         + (f"; reason: {summary['failure_reason']}" if summary["failure_reason"] else "") + f" -> {out}")
+    if result.interrupted:
+        return EXIT_INTERRUPTED
+    return EXIT_OK if result.status == "SUCCESS" else EXIT_FAILED
