@@ -240,6 +240,12 @@ class JointTrajectory:
         return int(np.asarray(self.segments[0].start_rad).shape[0])
 
     @property
+    def segment_times_s(self) -> tuple[float, ...]:
+        """Segment boundaries: 0, the end of each segment (each joint is monotonic within a Ruckig
+        rest-to-rest segment, which the clearance check relies on)."""
+        return self._starts_s + (self.duration_s,)
+
+    @property
     def start_position_rad(self) -> np.ndarray:
         return np.array(self.segments[0].start_rad, dtype=float)
 
