@@ -54,7 +54,7 @@ class TraceRecorder:
 
     def on_tick(self, tree: py_trees.trees.BehaviourTree) -> None:
         self.ticks += 1
-        line = {"tick": tree.count, "time_s": round(float(self.clock()), 6), "changed": self._changed_statuses(),
+        line = {"tick": self.ticks, "time_s": round(float(self.clock()), 6), "changed": self._changed_statuses(),
                 "blackboard": self._changed_blackboard()}
         self._file.write(json.dumps(line, separators=(",", ":")) + "\n")
 

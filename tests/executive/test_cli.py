@@ -1,6 +1,8 @@
 import subprocess
 import sys
 
+import pytest
+
 from executive.run import main
 
 
@@ -14,3 +16,50 @@ def test_unknown_tree_lists_known(capsys):
     assert main(["--tree", "fold_sock"]) == 2
     err = capsys.readouterr().err
     assert "fold_sock" in err and "fold_tshirt" in err and "fold_towel" in err
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["--init", "bunched"], ["--init", "bunched"]),
+    (["--seed", "-1"], ["--seed"]),
+    (["--seed", "abc"], ["--seed", "abc"]),
+    (["--max-actions", "0"], ["--max-actions"]),
+    (["--s1", "0.9", "--s2", "0.8"], ["S1", "S2"]),
+    (["--s2", "1.5"], ["S2"]),
+    (["--fabric", "sock"], ["--fabric", "sock"]),
+    (["--tree", "fold_tshirt", "--fabric", "towel"], ["fold_tshirt", "towel"]),
+    (["--tree", "fold_towel", "--init", "tucked_sleeve"], ["tucked_sleeve", "towel"]),
+    (["--bogus"], ["--bogus"]),
+])
+def test_bad_options_give_one_line_and_exit_2(argv, words, capsys, tmp_path):
+    assert main(argv + ["--out", str(tmp_path / "o"), "--dump-only"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: ")
+    for w in words:
+        assert w in err
+
+
+def test_missing_weights_file_exit_2(capsys, tmp_path):
+    missing = tmp_path / "keypoints.pt"
+    assert main(["--keypoint-weights", str(missing), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(missing) in err and "does not exist" in err
+
+
+@pytest.mark.parametrize("tree", ["fold_tshirt", "fold_towel", "unfold"])
+def test_dump_only_writes_the_tree_files(tree, tmp_path, capsys):
+    out = tmp_path / tree
+    assert main(["--tree", tree, "--dump-only", "--out", str(out)]) == 0
+    txt = (out / "tree.txt").read_text()
+    dot = (out / "tree.dot").read_text()
+    assert "unfolded? (coverage > 0.8, keypoints)" in txt and "observe (initial)" in txt
+    assert dot.startswith("digraph") and "choose primitive (Eq. 3/Eq. 4)" in dot
+    assert not (out / "trace.jsonl").exists() and not (out / "summary.json").exists()
+    import shutil
+    if shutil.which("dot"):
+        assert (out / "tree.svg").stat().st_size > 0 and (out / "tree.png").stat().st_size > 0
+
+
+def test_s2_override_reaches_the_tree(tmp_path):
+    out = tmp_path / "o"
+    assert main(["--tree", "unfold", "--dump-only", "--s2", "0.9", "--s1", "0.5", "--out", str(out)]) == 0
+    assert "unfolded? (coverage > 0.9, keypoints)" in (out / "tree.txt").read_text()

@@ -1,0 +1,76 @@
+import json
+
+import pytest
+
+from fake_services import FakeBackend, FakeWorld, fake_services
+from executive.run import main
+
+
+def _read_trace(path):
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def test_towel_episode_on_fakes_writes_every_file(tmp_path):
+    world = FakeWorld(fabric="towel", coverage=0.3, uv={"corner1": (12.0, 14.0), "corner2": (52.0, 14.0),
+                                                          "corner3": (52.0, 34.0), "corner4": (12.0, 34.0)})
+    lines = []
+    out = tmp_path / "run"
+    rc = main(["--tree", "fold_towel", "--init", "mild", "--out", str(out)], services=fake_services(world, lines=lines))
+    assert rc == 0
+    for name in ("tree.txt", "tree.dot", "trace.jsonl", "coverage.png", "summary.json", "overhead_00_initial.png"):
+        assert (out / name).stat().st_size > 0, name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "SUCCESS" and summary["folded"] is True
+    # The summary's coverage is what the (fake) coverage estimator measured at the end.
+    assert summary["coverage_final"] == pytest.approx(world.coverage)
+    assert summary["coverage_initial"] == pytest.approx(0.3)
+    n = summary["actions"]
+    assert n == len(summary["action_log"]) == len([ln for ln in lines if ln.startswith("action ")])
+    assert summary["fold_actions"] == 2 and summary["unfold_actions"] == n - 2
+    for row in summary["action_log"]:
+        assert (out / row["image"]).exists()
+    first_action = next(ln for ln in lines if ln.startswith("action  1"))
+    assert "fling" in first_action and "coverage 0.300 -> 0.550" in first_action
+    assert lines[-1].startswith("summary: SUCCESS")
+    trace = _read_trace(out / "trace.jsonl")
+    assert trace[0]["tick"] == 1 and trace[0]["changed"]["fold_towel"] == "RUNNING"
+    assert "/observation/coverage" in trace[0]["blackboard"]
+    assert trace[-1]["changed"]["fold_towel"] == "SUCCESS"
+    assert [t["tick"] for t in trace] == list(range(1, len(trace) + 1))
+
+
+def test_failed_episode_exits_1_with_reason(tmp_path):
+    world = FakeWorld(coverage=0.3, gain={})
+    out = tmp_path / "run"
+    assert main(["--tree", "unfold", "--max-actions", "3", "--out", str(out)], services=fake_services(world)) == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "FAILURE" and summary["actions"] == 3
+    assert "action budget spent: 3 of 3" in summary["failure_reason"]
+
+
+class InterruptingBackend(FakeBackend):
+    """Raises KeyboardInterrupt (as Ctrl-C would) on the ``at``-th control step."""
+
+    def __init__(self, world, at):
+        super().__init__(world)
+        self.at, self.steps = at, 0
+
+    def step(self):
+        self.steps += 1
+        if self.steps == self.at:
+            raise KeyboardInterrupt
+        return super().step()
+
+
+def test_ctrl_c_terminates_skills_flushes_trace_exit_130(tmp_path):
+    world = FakeWorld(coverage=0.3, ticks_per_skill=20)
+    backend = InterruptingBackend(world, at=5)
+    out = tmp_path / "run"
+    rc = main(["--tree", "unfold", "--out", str(out)], services=fake_services(world, backend))
+    assert rc == 130
+    assert world.terminated == ["fling"]  # the running skill leaf was stopped (INVALID)
+    assert backend.stopped >= 1 and {"left", "right"} <= set(backend.opened)
+    trace = _read_trace(out / "trace.jsonl")
+    assert trace[-1]["event"] == "interrupted"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "INTERRUPTED"
