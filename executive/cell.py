@@ -41,6 +41,7 @@ class Cell:
     calibration: Calibration
     initial_state: dict
     ground_truth_coverage: Callable[[], float] | None = None
+    judge_fold: Callable[[], object] | None = None  # -> executive.fold_judge.FoldVerdict (simulator truth)
     close: Callable[[], None] = lambda: None
 
     def tree_config(self, config: TreeConfig, fabric: str) -> TreeConfig:
@@ -100,4 +101,12 @@ def build_sim_cell(request: CellRequest, perception: PerceptionKit) -> Cell:
                 calibration=Calibration(coverage.flat_px, d0, source),
                 initial_state={"name": state.name, "seed": state.seed, "mesh_coverage": state.coverage,
                                "from_cache": state.from_cache},
-                ground_truth_coverage=world.mesh_coverage, close=world.close)
+                ground_truth_coverage=world.mesh_coverage, judge_fold=lambda: _judge(world), close=world.close)
+
+
+def _judge(world):
+    from executive.fold_judge import judge_fold
+    from sim.coverage import covered_area_m2
+
+    g = world.garment
+    return judge_fold(world.cloth_nodes_m(), world.flat_nodes_m(), g.triangles, g.keypoints, g.kind, covered_area_m2)

@@ -88,12 +88,17 @@ def _run(options, perception, services, cell, setup_wall_s) -> int:
         plot_coverage(coverages, [r.success for r in rows], out / "coverage.png", config.unfold.policy.s1,
                       config.unfold.policy.s2)
         files["coverage_plot"] = "coverage.png"
-    folded = bool(storage.get(FOLDED_KEY, False))
+    sequence_done = bool(storage.get(FOLDED_KEY, False))
+    verdict = cell.judge_fold() if (sequence_done and cell.judge_fold is not None) else None
+    # "Folded" needs the whole fold sequence to have run and, where the cell can judge the result
+    # (the simulator's ground truth), the judge to accept it.
+    folded = sequence_done and (verdict is None or bool(verdict.success))
     unfold_rows = [r for r in rows if r.phase == "unfold"]
     fold_rows = [r for r in rows if r.phase == "fold"]
     summary = {
         "tree": options.tree, "fabric": options.fabric, "init": options.init, "seed": options.seed,
-        "status": result.status, "folded": folded,
+        "status": result.status, "folded": folded, "fold_sequence_completed": sequence_done,
+        "fold_verdict": None if verdict is None else asdict(verdict),
         "failure_reason": storage.get(FAILURE_REASON_KEY, "") if result.status != "SUCCESS" else "",
         "coverage_initial": initial, "coverage_final": final_coverage,
         "coverage_after_unfold": (fold_rows[0].coverage_before if fold_rows else None),
@@ -112,7 +117,8 @@ def _run(options, perception, services, cell, setup_wall_s) -> int:
     }
     write_summary(summary, out / "summary.json")
     emit(f"summary: {result.status}, coverage {initial if initial is None else round(initial, 3)} -> "
-         f"{final_coverage:.3f}, folded {'yes' if folded else 'no'}, {len(rows)} actions, "
+         f"{final_coverage:.3f}, folded {'yes' if folded else 'no'}"
+         + (f" (judge: {verdict.reason or 'ok'})" if verdict is not None else "") + f", {len(rows)} actions, "
          f"{result.wall_time_s:.1f} s wall ({setup_wall_s:.1f} s setup), {result.backend_time_s:.1f} s simulated"
          + (f"; reason: {summary['failure_reason']}" if summary["failure_reason"] else "") + f" -> {out}")
     if result.interrupted:
