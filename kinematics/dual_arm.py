@@ -161,7 +161,7 @@ class DualArm:
         q = np.asarray(q7, dtype=float)
         if q.shape != (ARM_DOF,):
             raise ConfigError(f"{what} must have shape ({ARM_DOF},), got {q.shape}")
-        if not np.all(np.isfinite(q)):
+        if not np.isfinite(q).all():
             raise ConfigError(f"{what} must be finite, got {q}")
         return q
 
@@ -169,7 +169,7 @@ class DualArm:
         q = np.asarray(q14, dtype=float)
         if q.shape != (2 * ARM_DOF,):
             raise ConfigError(f"{what} must have shape ({2 * ARM_DOF},), got {q.shape}")
-        if not np.all(np.isfinite(q)):
+        if not np.isfinite(q).all():
             raise ConfigError(f"{what} must be finite, got {q}")
         return q
 

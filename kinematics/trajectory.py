@@ -122,8 +122,8 @@ class _RuckigSegment:
         return np.asarray(p), np.asarray(v), np.asarray(a)
 
     def position_bounds(self):
-        ext = self.trajectory.position_extrema
-        return np.array([e.min for e in ext]), np.array([e.max for e in ext])
+        ext = np.array([(e.min, e.max) for e in self.trajectory.position_extrema])
+        return ext[:, 0], ext[:, 1]
 
 
 @dataclass(frozen=True, eq=False)
@@ -311,10 +311,17 @@ class TrajectoryPlanner:
         self.cartesian = cartesian or CartesianConfig()
         # The measured start may sit a hair outside a limit (simulator/encoder noise); that much
         # excursion is tolerated, anything further out is refused.
+        if not (np.isfinite(start_tolerance_rad) and start_tolerance_rad >= 0):
+            raise ConfigError(f"start_tolerance_rad must be finite and >= 0, got {start_tolerance_rad}")
         self.start_tolerance_rad = float(start_tolerance_rad)
         self._vel, self._acc, self._jerk = self.limits.as_arrays14()
         self._lower = np.asarray(dual_arm.q_lower_rad, dtype=float)
         self._upper = np.asarray(dual_arm.q_upper_rad, dtype=float)
+        # precomputed for the fast accept paths of the limit checks (plans must stay ~10 us)
+        self._lower_start = self._lower - self.start_tolerance_rad
+        self._upper_start = self._upper + self.start_tolerance_rad
+        self._lower_eps = self._lower - 1e-9
+        self._upper_eps = self._upper + 1e-9
         self._otg = Ruckig(DOF)
         self._inp = InputParameter(DOF)
         self._inp.max_velocity = self._vel.tolist()
@@ -488,15 +495,32 @@ class TrajectoryPlanner:
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"{what} must be 14 finite joint angles: {exc}") from exc
 
+    @staticmethod
+    def _fast_in(q, lower, upper) -> np.ndarray | None:
+        """``q`` as a fresh float array when it is a 14-vector inside [lower, upper] (NaN fails the
+        comparisons, so this also proves finiteness), else None for the slow, explaining path."""
+        try:
+            a = np.array(q, dtype=float)
+        except (TypeError, ValueError):
+            return None
+        if a.shape == (DOF,) and ((a >= lower) & (a <= upper)).all():
+            return a
+        return None
+
     def _check_start(self, q) -> np.ndarray:
+        fast = self._fast_in(q, self._lower_start, self._upper_start)
+        if fast is not None:
+            return fast
         q = self._check_q14(q, "start")
-        tol = self.start_tolerance_rad
-        bad = np.flatnonzero((q < self._lower - tol) | (q > self._upper + tol))
+        bad = np.flatnonzero((q < self._lower_start) | (q > self._upper_start))
         if bad.size:
             raise TrajectoryRefused(f"start is outside the joint limits at {self._joint_names(bad)}")
         return q.copy()
 
     def _check_goal(self, q, what: str) -> np.ndarray:
+        fast = self._fast_in(q, self._lower, self._upper)
+        if fast is not None:
+            return fast
         q = self._check_q14(q, what)
         bad = np.flatnonzero((q < self._lower) | (q > self._upper))
         if bad.size:
@@ -504,6 +528,8 @@ class TrajectoryPlanner:
         return q.copy()
 
     def _check_bounds(self, lows, highs, start, what: str) -> None:
+        if ((lows >= self._lower_eps) & (highs <= self._upper_eps)).all():
+            return
         # a start already a hair outside a limit may stay there, but the path may not go further out
         lo = np.minimum(self._lower, start) - 1e-9
         hi = np.maximum(self._upper, start) + 1e-9
