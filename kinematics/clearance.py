@@ -6,7 +6,8 @@ every arm shape against the table (a slab whose top is the table plane) except e
 one arm is not checked.
 
 Trajectories are checked on samples, coarse first and refined only where needed: any point of an
-arm moves at most ``lever_m * sum|dq|`` between two samples, so an interval whose end margins
+arm moves at most ``sum_j lever_j |dq_j|`` between two samples (``levers_m``: per-joint bounds
+computed from the model), so an interval whose end margins
 ``m_a, m_b`` and motion bound ``b`` give ``(m_a + m_b - b) / 2 >= 0`` cannot hide a violation (for
 motions monotonic within the interval) and is not split; other intervals are halved until ``b`` is
 below ``refine_tolerance_m``, then trusted. Bounds and margins are per group (arm-arm uses both arms'
@@ -33,8 +34,6 @@ class ClearanceConfig:
     min_table_clearance_m: float = 0.005  # arm-table (gripper body, wrist, ...), fingers excluded
     table_excluded_links: tuple[str, ...] = ("base_link", "left_finger_link", "right_finger_link")
     table_half_size_m: float = 2.0  # the table slab spans +-this in x and y around the world origin
-    # Bound on the distance from any joint axis to any point distal of it (arm ~1.05 m + gripper).
-    lever_m: float = 1.2
     initial_interval_s: float = 0.25
     refine_tolerance_m: float = 0.02
     max_samples: int = 400
@@ -43,7 +42,7 @@ class ClearanceConfig:
         for name in ("min_clearance_m", "min_table_clearance_m"):
             if not np.isfinite(getattr(self, name)):
                 raise ConfigError(f"ClearanceConfig.{name} must be finite, got {getattr(self, name)}")
-        for name in ("table_half_size_m", "lever_m", "initial_interval_s", "refine_tolerance_m"):
+        for name in ("table_half_size_m", "initial_interval_s", "refine_tolerance_m"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"ClearanceConfig.{name} must be finite and > 0, got {v}")
@@ -110,6 +109,28 @@ class ClearanceChecker:
             self._groups.append((g, pin.GeometryData(g), [(names[i], names[k]) for i, k in pairs[group]]))
         self._left = dual_arm.arm_slice("left")
         self._right = dual_arm.arm_slice("right")
+        self.levers_m = self._joint_levers_m(model, geom)
+
+    @staticmethod
+    def _joint_levers_m(model: pin.Model, geom: pin.GeometryModel) -> np.ndarray:
+        """Per joint, an upper bound on the distance from its origin to any collision shape it moves:
+        the chain length down to the shape's joint plus the shape's extent (AABB radius). A rotation
+        dq of that joint moves no shape point by more than lever * |dq|."""
+        offsets = [float(np.linalg.norm(model.jointPlacements[i].translation)) for i in range(model.njoints)]
+        levers = np.zeros(model.nv)
+        for obj in geom.geometryObjects:
+            if obj.parentJoint == 0:
+                continue
+            obj.geometry.computeLocalAABB()
+            extent = (float(np.linalg.norm(obj.placement.translation)) + float(np.linalg.norm(obj.geometry.aabb_center))
+                      + float(obj.geometry.aabb_radius))
+            node, chain = obj.parentJoint, 0.0
+            while node != 0:
+                idx = model.joints[node].idx_v
+                levers[idx] = max(levers[idx], chain + extent)
+                chain += offsets[node]
+                node = model.parents[node]
+        return levers
 
     @staticmethod
     def _link_name(geometry_name: str) -> str:
@@ -187,9 +208,9 @@ class ClearanceChecker:
         while stack and not violated and len(samples) < cfg.max_samples:
             ta, tb = stack.pop()
             (qa, da, _), (qb, db, _) = at(ta), at(tb)
-            dq = np.abs(qb - qa)
-            s_left, s_right = float(dq[self._left].sum()), float(dq[self._right].sum())
-            bound = cfg.lever_m * np.array([s_left + s_right, s_left, s_right])
+            moved = self.levers_m * np.abs(qb - qa)
+            s_left, s_right = float(moved[self._left].sum()), float(moved[self._right].sum())
+            bound = np.array([s_left + s_right, s_left, s_right])
             lower = (da + db - bound) / 2 - thr  # lowest margin the interval could hide, per group
             need = (lower < 0) & (bound > cfg.refine_tolerance_m)
             if np.any(need):

@@ -95,5 +95,24 @@ def test_hold_trajectory_and_bad_input(dual_arm, checker):
         checker.min_distance_m(np.zeros(7))
     with pytest.raises(ConfigError, match="finite"):
         checker.check(JointTrajectory.hold(dual_arm.q_retract_rad, 1.0), min_clearance_m=float("nan"))
-    with pytest.raises(ConfigError, match="lever_m"):
-        ClearanceConfig(lever_m=0.0)
+    with pytest.raises(ConfigError, match="refine_tolerance_m"):
+        ClearanceConfig(refine_tolerance_m=0.0)
+
+
+def test_joint_levers_bound_how_fast_distances_change(dual_arm, checker):
+    # the refinement is only sound if sum_j lever_j |dq_j| bounds every pair's distance change
+    rng = np.random.default_rng(2)
+    lo, hi = np.maximum(dual_arm.q_lower_rad, -np.pi), np.minimum(dual_arm.q_upper_rad, np.pi)
+    left, right = dual_arm.arm_slice("left"), dual_arm.arm_slice("right")
+    names = checker.pair_names
+    for _ in range(100):
+        q = rng.uniform(lo, hi)
+        dq = rng.normal(0.0, 0.02, 14)
+        change = np.abs(checker.distances_m(q + dq) - checker.distances_m(q))
+        moved = checker.levers_m * np.abs(dq)
+        for (a, b), c in zip(names, change):
+            if b == "table":
+                bound = moved[left if a.startswith("left_") else right].sum()
+            else:
+                bound = moved.sum()
+            assert c <= bound + 1e-9, (a, b, c, bound)
