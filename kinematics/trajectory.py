@@ -121,6 +121,9 @@ class _RuckigSegment:
         p, v, a = self.trajectory.at_time(t_s)
         return np.asarray(p), np.asarray(v), np.asarray(a)
 
+    def position(self, t_s: float) -> np.ndarray:
+        return np.asarray(self.trajectory.at_time(t_s)[0])
+
     def position_bounds(self):
         ext = np.array([(e.min, e.max) for e in self.trajectory.position_extrema])
         return ext[:, 0], ext[:, 1]
@@ -152,33 +155,39 @@ class _PathSegment:
         q_u = self.path.evaluate(u, 1)
         return (self.path.evaluate(u), q_u * ud, self.path.evaluate(u, 2) * ud * ud + q_u * udd)
 
+    def position(self, t_s: float) -> np.ndarray:
+        return self.path.evaluate(self.scaling.at_time(t_s)[0][0])
+
     def position_bounds(self):
         return self.lower_rad, self.upper_rad
 
 
 @dataclass(frozen=True, eq=False)
 class _HoldSegment:
-    position: np.ndarray
+    q_rad: np.ndarray
     hold_s: float
 
     @property
     def start_rad(self) -> np.ndarray:
-        return self.position
+        return self.q_rad
 
     @property
     def end_rad(self) -> np.ndarray:
-        return self.position
+        return self.q_rad
 
     @property
     def duration_s(self) -> float:
         return self.hold_s
 
     def sample(self, t_s: float):
-        z = np.zeros_like(self.position)
-        return self.position.copy(), z, z.copy()
+        z = np.zeros_like(self.q_rad)
+        return self.q_rad.copy(), z, z.copy()
+
+    def position(self, t_s: float) -> np.ndarray:
+        return self.q_rad.copy()
 
     def position_bounds(self):
-        return self.position, self.position
+        return self.q_rad, self.q_rad
 
 
 @dataclass(frozen=True, eq=False)
@@ -253,18 +262,22 @@ class JointTrajectory:
     def end_position_rad(self) -> np.ndarray:
         return np.array(self.segments[-1].end_rad, dtype=float)
 
-    def sample(self, t_s: float) -> TrajectorySample:
+    def _locate(self, t_s: float) -> tuple[float, int, float]:
         if not np.isfinite(t_s):
             raise ConfigError(f"trajectory sample time must be finite, got {t_s}")
         t = min(max(float(t_s), 0.0), self.duration_s)
         i = max(bisect.bisect_right(self._starts_s, t) - 1, 0)
-        local = min(t - self._starts_s[i], self.segments[i].duration_s)
+        return t, i, min(t - self._starts_s[i], self.segments[i].duration_s)
+
+    def sample(self, t_s: float) -> TrajectorySample:
+        t, i, local = self._locate(t_s)
         p, v, a = self.segments[i].sample(local)
         return TrajectorySample(t, np.asarray(p, dtype=float), np.asarray(v, dtype=float),
                                 np.asarray(a, dtype=float))
 
     def positions_at(self, t_s: float) -> np.ndarray:
-        return self.sample(t_s).position_rad
+        _, i, local = self._locate(t_s)
+        return np.asarray(self.segments[i].position(local), dtype=float)
 
     def position_bounds_rad(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-joint (min, max) over the whole trajectory."""

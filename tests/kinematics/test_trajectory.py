@@ -189,3 +189,12 @@ def test_cartesian_bad_input(dual_arm, planner):
         planner.plan_cartesian(dual_arm.q_home_rad, {"middle": Pose((0, 0, 0.2))})
     with pytest.raises(ConfigError, match="IK solver"):
         TrajectoryPlanner(dual_arm).plan_cartesian(dual_arm.q_home_rad, {"left": Pose((0, 0, 0.2))})
+
+
+def test_positions_at_matches_sample_on_every_segment_kind(dual_arm, ik, planner):
+    down = _grasp_q14(dual_arm, ik, (-0.2, 0.1, 0.02), (0.2, -0.1, 0.02))
+    lift = planner.plan_cartesian(down, {"right": dual_arm.grasp_pose("right", (0.2, -0.1, 0.2))})
+    traj = planner.plan(dual_arm.q_home_rad, down).then(lift).then(JointTrajectory.hold(lift.end_position_rad, 0.3))
+    assert len(traj.segments) == 3
+    for t in np.linspace(0.0, traj.duration_s, 97):
+        np.testing.assert_allclose(traj.positions_at(t), traj.sample(t).position_rad, atol=1e-12)
