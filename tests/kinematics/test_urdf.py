@@ -41,15 +41,18 @@ def test_loads_in_pybullet_with_masses_and_prismatic_fingers(urdf_path):
         # a fixed base reports mass 0 by design, so only the moving links are checked
         for i in range(pb.getNumJoints(body, physicsClientId=client)):
             assert pb.getDynamicsInfo(body, i, physicsClientId=client)[0] > 0.0
-        # pybullet's tool_frame link agrees with Pinocchio's FK at the home pose
+        # pybullet's tool_frame link agrees with Pinocchio's FK (position and orientation)
         arm = DualArm()
-        q = arm.q_home_rad[:7]
-        for name, qi in zip(ARM_JOINTS, q):
-            pb.resetJointState(body, info[name], qi, physicsClientId=client)
-        tool = pb.getLinkState(body, info["tool_frame_joint"], computeForwardKinematics=True,
-                               physicsClientId=client)
-        expected = arm.fk_base(q).translation
-        np.testing.assert_allclose(tool[4], expected, atol=1e-6)
+        rng = np.random.default_rng(0)
+        for q in [arm.q_home_rad[:7]] + [rng.uniform(-2.0, 2.0, 7) for _ in range(10)]:
+            for name, qi in zip(ARM_JOINTS, q):
+                pb.resetJointState(body, info[name], qi, physicsClientId=client)
+            tool = pb.getLinkState(body, info["tool_frame_joint"], computeForwardKinematics=True,
+                                   physicsClientId=client)
+            expected = arm.fk_base(q)
+            np.testing.assert_allclose(tool[4], expected.translation, atol=1e-6)
+            rot = np.array(pb.getMatrixFromQuaternion(tool[5])).reshape(3, 3)
+            np.testing.assert_allclose(rot, expected.rotation, atol=1e-6)
     finally:
         pb.disconnect(client)
 
