@@ -32,7 +32,7 @@ class ClothParams:
     friction: float = 0.8
     collision_margin_m: float = 0.006
     self_collision: bool = False
-    repulsion_stiffness: float = 800.0
+    repulsion_stiffness: float = 0.5  # pybullet default; 50+ pushes layers through the table
 
     def __post_init__(self):
         for n in ("elastic_stiffness", "damping_stiffness", "friction", "collision_margin_m"):

@@ -68,7 +68,7 @@ class TShirtSpec:
     sleeve_angle_deg: float = 55.0
     neck_width_m: float = 0.14
     neck_depth_m: float = 0.05
-    edge_m: float = 0.03
+    edge_m: float = 0.04
     mass_kg: float = 0.14
     rgba: tuple = (0.2, 0.35, 0.8, 1.0)
     kind: str = field(default="tshirt", init=False)

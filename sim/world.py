@@ -53,6 +53,8 @@ class WorldConfig:
     settle_speed_m_s: float = 0.03
     settle_periods: int = 3
     skip_resting_physics: bool = True
+    # Stacked layers landing on the table dent it for a few steps; deeper than this is a failure.
+    max_sink_m: float = 0.05
     start_tolerance_rad: float = 0.02
     coverage: CoverageConfig = field(default_factory=CoverageConfig)
     gui: bool = False
@@ -148,10 +150,11 @@ class PybulletWorld:
         p.setTimeStep(self.physics_dt_s, physicsClientId=c)
         hx, hy = cfg.table_half_extent_m
         top_z = cfg.arms.table_z_m
-        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=[hx, hy, 0.02], physicsClientId=c)
-        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[hx, hy, 0.02], rgbaColor=[0.55, 0.5, 0.45, 1],
+        # A thick slab: cloth nodes pushed down by stacked layers must not tunnel out of its underside.
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=[hx, hy, 0.1], physicsClientId=c)
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[hx, hy, 0.1], rgbaColor=[0.55, 0.5, 0.45, 1],
                                   physicsClientId=c)
-        self.table_id = p.createMultiBody(0, col, vis, basePosition=[0, 0, top_z - 0.02], physicsClientId=c)
+        self.table_id = p.createMultiBody(0, col, vis, basePosition=[0, 0, top_z - 0.1], physicsClientId=c)
         p.changeDynamics(self.table_id, -1, lateralFriction=0.8, physicsClientId=c)
         self.arms = SimArms(c, self.dual_arm)
         self.mesh: GarmentMesh = make_mesh(cfg.garment)
@@ -244,7 +247,8 @@ class PybulletWorld:
         self._settled = self._slow_periods >= self.config.settle_periods
 
     def _check_stable(self, nodes: np.ndarray) -> None:
-        problem = stability_problem(nodes, self.config.table_half_extent_m, self.config.arms.table_z_m)
+        problem = stability_problem(nodes, self.config.table_half_extent_m, self.config.arms.table_z_m,
+                                    self.config.max_sink_m)
         if problem:
             raise ClothUnstable(f"{self.mesh.kind} cloth at t={self._time_s:.2f} s: {problem}")
 
@@ -397,9 +401,10 @@ class PybulletWorld:
         self.close()
 
 
-def stability_problem(nodes_m: np.ndarray, table_half_extent_m=(1.0, 0.8), table_z_m: float = 0.0) -> str:
+def stability_problem(nodes_m: np.ndarray, table_half_extent_m=(1.0, 0.8), table_z_m: float = 0.0,
+                      max_sink_m: float = 0.01) -> str:
     """Why the cloth counts as broken, or '' when it is fine: non-finite nodes, nodes flung far off
-    (explosion), or nodes well below the table top (fall-through)."""
+    (explosion), or nodes more than ``max_sink_m`` below the table top (fall-through)."""
     if not np.all(np.isfinite(nodes_m)):
         return "non-finite node positions (explosion)"
     reach = max(table_half_extent_m) + 1.0
@@ -407,6 +412,6 @@ def stability_problem(nodes_m: np.ndarray, table_half_extent_m=(1.0, 0.8), table
         return f"nodes flung beyond {reach:.1f} m (explosion)"
     low = np.min(nodes_m[:, 2])
     inside = (np.abs(nodes_m[:, 0]) < table_half_extent_m[0]) & (np.abs(nodes_m[:, 1]) < table_half_extent_m[1])
-    if np.any(inside & (nodes_m[:, 2] < table_z_m - 0.02)):
+    if np.any(inside & (nodes_m[:, 2] < table_z_m - max_sink_m)):
         return f"nodes {-(low - table_z_m) * 100:.1f} cm below the table top (fall-through)"
     return ""

@@ -1,0 +1,250 @@
+"""Seeded initial cloth states (the paper's Table 1/2 conditions), cached on disk.
+
+- ``flat``: laid flat, small random yaw and shift;
+- ``crumpled``: grab a random point, lift, lower while circling so the cloth piles up, release;
+  repeated until coverage <= ``crumpled_max_coverage``;
+- ``mild``: from flat, fold a random edge flap inward; coverage >= ``mild_min_coverage``;
+- ``tucked_sleeve`` (T-shirt only): one proxy lifts the body's side, another drags a sleeve cuff
+  under it, then the body is lowered; coverage >= ``tucked_min_coverage``.
+
+A state is a node array keyed by garment spec, cloth material, physics rate, state name and seed;
+generation is deterministic per key, so the cache only saves time.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from kinematics.errors import ConfigError
+from sim.errors import SimError, UnknownName
+from sim.garments import TShirtSpec
+from sim.proxy import ProxyGripper, move_together
+
+STATES = ("flat", "crumpled", "mild", "tucked_sleeve")
+_GENERATOR_VERSION = 1
+
+
+def default_cache_dir() -> Path:
+    return Path(os.path.expanduser("~")) / ".cache" / "fabricfold" / "states"
+
+
+@dataclass(frozen=True)
+class StateConfig:
+    crumpled_max_coverage: float = 0.3
+    mild_min_coverage: float = 0.7
+    mild_max_coverage: float = 0.95
+    tucked_min_coverage: float = 0.75
+    max_attempts: int = 4
+    settle_max_s: float = 2.0
+
+    def __post_init__(self):
+        if self.max_attempts < 1 or self.settle_max_s <= 0:
+            raise ConfigError("StateConfig.max_attempts must be >= 1 and settle_max_s > 0")
+
+
+@dataclass(frozen=True)
+class GeneratedState:
+    name: str
+    seed: int
+    nodes_m: np.ndarray
+    coverage: float
+    from_cache: bool
+
+
+def states_for(kind: str) -> tuple[str, ...]:
+    return STATES if kind == "tshirt" else tuple(s for s in STATES if s != "tucked_sleeve")
+
+
+def _rotate_about_centre(nodes: np.ndarray, yaw_rad: float, shift_xy) -> np.ndarray:
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    out = nodes.copy()
+    centre = nodes[:, :2].mean(axis=0)
+    xy = nodes[:, :2] - centre
+    out[:, 0] = centre[0] + c * xy[:, 0] - s * xy[:, 1] + shift_xy[0]
+    out[:, 1] = centre[1] + s * xy[:, 0] + c * xy[:, 1] + shift_xy[1]
+    return out
+
+
+class StateGenerator:
+    """Makes the named states in a ``PybulletWorld`` with proxy grippers (no arm motion)."""
+
+    def __init__(self, config: StateConfig = StateConfig()):
+        self.config = config
+
+    def generate(self, world, name: str, seed: int) -> tuple[np.ndarray, float]:
+        valid = states_for(world.garment.kind)
+        if name not in valid:
+            raise UnknownName(f"initial state for a {world.garment.kind}", name, valid)
+        if world.busy or any(world.is_holding(a) for a in ("left", "right")):
+            raise SimError("cannot generate a cloth state while the world is busy or holding cloth")
+        rng = np.random.default_rng([_GENERATOR_VERSION, STATES.index(name), int(seed)])
+        getattr(self, f"_{name}")(world, rng)
+        return world.cloth_nodes_m(), world.mesh_coverage()
+
+    def _settle(self, world) -> None:
+        world.settle(self.config.settle_max_s)
+
+    def _flat(self, world, rng) -> None:
+        yaw = rng.uniform(-0.17, 0.17)
+        world.set_cloth_state(_rotate_about_centre(world.flat_nodes_m(), yaw, rng.uniform(-0.02, 0.02, 2)))
+        self._settle(world)
+
+    def _crumpled(self, world, rng) -> None:
+        self._flat(world, rng)
+        px = ProxyGripper(world)
+        try:
+            for _ in range(self.config.max_attempts):
+                nodes = world.cloth_nodes_m()
+                px.grab_node(int(rng.integers(len(nodes))))
+                centre = rng.uniform(-0.06, 0.06, 2)
+                lift = rng.uniform(0.3, 0.45)
+                move_together(world, [(px, [centre[0], centre[1], lift])], 0.8)
+                radius, phase = rng.uniform(0.04, 0.09), rng.uniform(0, 2 * math.pi)
+                # Lowering while circling lays the hanging cloth down in a pile, not a sheet.
+                for k in range(1, 9):
+                    a = phase + k * math.pi / 3
+                    z = lift + (0.04 - lift) * k / 8
+                    move_together(world, [(px, [centre[0] + radius * math.cos(a),
+                                                centre[1] + radius * math.sin(a), z])], 0.15)
+                px.release()
+                self._settle(world)
+                if world.mesh_coverage() <= self.config.crumpled_max_coverage:
+                    break
+        finally:
+            px.remove()
+
+    def _mild(self, world, rng) -> None:
+        for _ in range(self.config.max_attempts):
+            self._flat(world, rng)
+            mesh = world.garment
+            edge = _boundary_nodes(mesh.triangles)
+            nodes = world.cloth_nodes_m()
+            node = int(rng.choice(edge))
+            centre = nodes[:, :2].mean(axis=0)
+            inward = centre - nodes[node, :2]
+            inward /= max(np.linalg.norm(inward), 1e-9)
+            dist = rng.uniform(0.06, 0.16)
+            target = nodes[node, :2] + inward * dist + rng.normal(0, 0.02, 2)
+            px = ProxyGripper(world)
+            try:
+                px.grab_node(node)
+                mid = (nodes[node, :2] + target) / 2
+                move_together(world, [(px, [mid[0], mid[1], 0.08])], 0.4)
+                move_together(world, [(px, [target[0], target[1], 0.02])], 0.4)
+                px.release()
+            finally:
+                px.remove()
+            self._settle(world)
+            cov = world.mesh_coverage()
+            if self.config.mild_min_coverage <= cov <= self.config.mild_max_coverage:
+                return
+
+    def _tucked_sleeve(self, world, rng) -> None:
+        if not isinstance(world.garment.spec, TShirtSpec):
+            raise UnknownName("initial state for a towel", "tucked_sleeve", states_for("towel"))
+        for _ in range(self.config.max_attempts):
+            self._flat(world, rng)
+            sides = ["left", "right"]
+            both = rng.random() < 0.4
+            chosen = sides if both else [sides[int(rng.integers(2))]]
+            for side in chosen:
+                self._tuck(world, rng, side, deep=not both)
+            self._settle(world)
+            if world.mesh_coverage() >= self.config.tucked_min_coverage:
+                return
+
+    def _tuck(self, world, rng, side: str, deep: bool) -> None:
+        kp = world.garment.keypoints
+        nodes = world.cloth_nodes_m()
+        cuff, waist, shoulder = kp[f"{side}_sleeve"], kp[f"{side}_waist"], kp[f"{side}_shoulder"]
+        body_centre = (nodes[kp["left_waist"]] + nodes[kp["right_shoulder"]]) / 2
+        # Lift the body's side between waist and shoulder so the sleeve can slide beneath it.
+        side_mid = (nodes[waist] + nodes[shoulder]) / 2
+        lift_node = int(np.argmin(np.linalg.norm(nodes - side_mid, axis=1)))
+        frac = rng.uniform(0.45, 0.7) if deep else rng.uniform(0.2, 0.35)
+        target = nodes[cuff] + (body_centre - nodes[cuff]) * frac
+        body, sleeve = ProxyGripper(world, radius_m=0.03), ProxyGripper(world)
+        try:
+            body.grab_node(lift_node)
+            lifted = nodes[lift_node] + (body_centre - nodes[lift_node]) * 0.25 + [0, 0, 0.18]
+            move_together(world, [(body, lifted)], 0.5)
+            sleeve.grab_node(cuff)
+            move_together(world, [(sleeve, nodes[cuff] + [0, 0, 0.03])], 0.2)
+            move_together(world, [(sleeve, [target[0], target[1], 0.015])], 0.6)
+            sleeve.release()
+            world.step_physics(round(0.2 / world.physics_dt_s))
+            back = nodes[lift_node] + [0, 0, 0.02]
+            move_together(world, [(body, back)], 0.5)
+            body.release()
+        finally:
+            body.remove()
+            sleeve.remove()
+
+
+def _boundary_nodes(triangles: np.ndarray) -> np.ndarray:
+    edges = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1)
+    uniq, counts = np.unique(edges, axis=0, return_counts=True)
+    return np.unique(uniq[counts == 1])
+
+
+class StateCache:
+    """Node arrays on disk (``.npy`` + ``.json``), keyed so a changed garment or material misses."""
+
+    def __init__(self, root: Path | str | None = None):
+        self.root = Path(root) if root is not None else default_cache_dir()
+
+    def key(self, world, name: str, seed: int) -> str:
+        cfg = world.config
+        ident = json.dumps({"garment": asdict(cfg.garment), "cloth": asdict(cfg.cloth_params),
+                            "hz": cfg.physics_rate_hz, "v": _GENERATOR_VERSION}, sort_keys=True, default=str)
+        digest = hashlib.sha1(ident.encode()).hexdigest()[:12]
+        return f"{world.garment.kind}_{digest}_{name}_{int(seed)}"
+
+    def load(self, world, name: str, seed: int) -> tuple[np.ndarray, float] | None:
+        base = self.root / self.key(world, name, seed)
+        try:
+            nodes = np.load(base.with_suffix(".npy"))
+            meta = json.loads(base.with_suffix(".json").read_text())
+        except (OSError, ValueError):
+            return None
+        if nodes.shape != (world.garment.n_nodes, 3) or not np.all(np.isfinite(nodes)):
+            return None
+        return nodes, float(meta["coverage"])
+
+    def save(self, world, name: str, seed: int, nodes: np.ndarray, coverage: float) -> None:
+        self.root.mkdir(parents=True, exist_ok=True)
+        base = self.root / self.key(world, name, seed)
+        # Write-then-rename so a reader in another process never sees half a file.
+        tmp = base.with_name(base.name + f".tmp{os.getpid()}")
+        np.save(tmp.with_suffix(".npy"), nodes)
+        tmp.with_suffix(".json").write_text(json.dumps({"coverage": coverage, "state": name, "seed": int(seed)}))
+        os.replace(tmp.with_suffix(".npy"), base.with_suffix(".npy"))
+        os.replace(tmp.with_suffix(".json"), base.with_suffix(".json"))
+
+
+class InitialStates:
+    """Puts a world into a named, seeded state, from the cache when possible."""
+
+    def __init__(self, cache: StateCache | None = None, generator: StateGenerator | None = None):
+        self.cache = cache if cache is not None else StateCache()
+        self.generator = generator or StateGenerator()
+
+    def apply(self, world, name: str, seed: int) -> GeneratedState:
+        valid = states_for(world.garment.kind)
+        if name not in valid:
+            raise UnknownName(f"initial state for a {world.garment.kind}", name, valid)
+        hit = self.cache.load(world, name, seed)
+        if hit is not None:
+            nodes, cov = hit
+            world.set_cloth_state(nodes)
+            world.settle(0.5)
+            return GeneratedState(name, int(seed), world.cloth_nodes_m(), cov, True)
+        nodes, cov = self.generator.generate(world, name, seed)
+        self.cache.save(world, name, seed, nodes, cov)
+        return GeneratedState(name, int(seed), nodes, cov, False)
