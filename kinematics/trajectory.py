@@ -335,6 +335,7 @@ class TrajectoryPlanner:
         self._upper_start = self._upper + self.start_tolerance_rad
         self._lower_eps = self._lower - 1e-9
         self._upper_eps = self._upper + 1e-9
+        self._zeros = [0.0] * DOF
         self._otg = Ruckig(DOF)
         self._inp = InputParameter(DOF)
         self._inp.max_velocity = self._vel.tolist()
@@ -352,20 +353,48 @@ class TrajectoryPlanner:
         goal = self._check_goal(q_goal_rad, "goal")
         return JointTrajectory((self._ruckig_segment(start, goal),))
 
-    def plan_waypoints(self, waypoints_rad: Sequence) -> JointTrajectory:
-        """Rest-to-rest segments through ``waypoints_rad`` (the first one is the start)."""
+    def plan_waypoints(self, waypoints_rad: Sequence, stop_at_waypoints: bool = True) -> JointTrajectory:
+        """Segments chained through ``waypoints_rad`` (the first one is the start).
+
+        ``stop_at_waypoints=True``: rest-to-rest segments. ``False``: the arms pass through the
+        intermediate waypoints without stopping (e.g. a fling's mid-swing via point). A joint keeps
+        moving through a waypoint only where its direction does not change, at the slower of the two
+        neighbouring segments' mean rest-to-rest speeds, so segments rarely overshoot; any overshoot
+        is still caught by the position-extrema check. If Ruckig cannot join the segments this way,
+        the rest-to-rest plan is returned.
+        """
         if len(waypoints_rad) < 2:
             raise ConfigError(f"plan_waypoints needs a start and at least one more waypoint, got {len(waypoints_rad)}")
         qs = [self._check_start(waypoints_rad[0])]
         qs += [self._check_goal(q, f"waypoint {i}") for i, q in enumerate(waypoints_rad[1:], start=1)]
-        return JointTrajectory(tuple(self._ruckig_segment(a, b) for a, b in zip(qs, qs[1:])))
+        rest = [self._ruckig_segment(a, b) for a, b in zip(qs, qs[1:])]
+        if stop_at_waypoints or len(qs) < 3:
+            return JointTrajectory(tuple(rest))
+        vias = [np.zeros(DOF)]
+        for k in range(1, len(qs) - 1):
+            before = (qs[k] - qs[k - 1]) / max(rest[k - 1].duration_s, 1e-9)
+            after = (qs[k + 1] - qs[k]) / max(rest[k].duration_s, 1e-9)
+            same_way = before * after > 0
+            v = np.where(same_way, np.sign(after) * np.minimum(np.abs(before), np.abs(after)), 0.0)
+            vias.append(np.clip(v, -self._vel, self._vel))
+        vias.append(np.zeros(DOF))
+        try:
+            segs = [self._ruckig_segment(qs[k], qs[k + 1], vias[k], vias[k + 1]) for k in range(len(qs) - 1)]
+        except TrajectoryRefused:
+            return JointTrajectory(tuple(rest))
+        return JointTrajectory(tuple(segs))
 
-    def _ruckig_segment(self, start: np.ndarray, goal: np.ndarray) -> _RuckigSegment:
-        self._inp.current_position = start.tolist()
-        self._inp.target_position = goal.tolist()
+    def _ruckig_segment(self, start: np.ndarray, goal: np.ndarray, start_velocity=None,
+                        goal_velocity=None) -> _RuckigSegment:
+        inp = self._inp
+        inp.current_position = start.tolist()
+        inp.target_position = goal.tolist()
+        # the input buffer is shared: always reset the velocities, a blended plan must not leak
+        inp.current_velocity = self._zeros if start_velocity is None else np.asarray(start_velocity).tolist()
+        inp.target_velocity = self._zeros if goal_velocity is None else np.asarray(goal_velocity).tolist()
         traj = Trajectory(DOF)
         try:
-            result = self._otg.calculate(self._inp, traj)
+            result = self._otg.calculate(inp, traj)
         except RuckigError as exc:
             raise TrajectoryRefused(f"Ruckig could not plan the move: {exc}") from exc
         if result not in _OK_RESULTS:

@@ -13,10 +13,11 @@ def planner(dual_arm, ik):
     return TrajectoryPlanner(dual_arm, ik=ik)
 
 
-def _grasp_q14(dual_arm, ik, left_xyz, right_xyz):
+def _grasp_q14(dual_arm, ik, left_xyz, right_xyz, seed=None):
+    seed = dual_arm.q_home_rad if seed is None else seed
     q = []
     for arm, xyz in (("left", left_xyz), ("right", right_xyz)):
-        r = ik.solve(arm, dual_arm.grasp_pose(arm, xyz), dual_arm.q_home_rad[dual_arm.arm_slice(arm)])
+        r = ik.solve(arm, dual_arm.grasp_pose(arm, xyz), seed[dual_arm.arm_slice(arm)])
         assert r.success, r.reason
         q.append(r.q_rad)
     return np.concatenate(q)
@@ -198,3 +199,22 @@ def test_positions_at_matches_sample_on_every_segment_kind(dual_arm, ik, planner
     assert len(traj.segments) == 3
     for t in np.linspace(0.0, traj.duration_s, 97):
         np.testing.assert_allclose(traj.positions_at(t), traj.sample(t).position_rad, atol=1e-12)
+
+
+def test_waypoints_without_stopping_pass_through_faster(dual_arm, ik, planner):
+    # a fling-like swing: low in front, high in the middle, far side; direction kept through the via
+    # each solve seeded by the previous one, as skills do, so the arms stay on one IK branch
+    a = _grasp_q14(dual_arm, ik, (-0.35, 0.15, 0.1), (0.35, -0.15, 0.1), dual_arm.q_retract_rad)
+    b = _grasp_q14(dual_arm, ik, (-0.25, 0.15, 0.35), (0.25, -0.15, 0.35), a)
+    c = _grasp_q14(dual_arm, ik, (-0.1, 0.15, 0.4), (0.1, -0.15, 0.4), b)
+    stop = planner.plan_waypoints([a, b, c])
+    flow = planner.plan_waypoints([a, b, c], stop_at_waypoints=False)
+    assert flow.duration_s < stop.duration_s
+    t_via = flow.segments[0].duration_s
+    np.testing.assert_allclose(flow.positions_at(t_via), b, atol=1e-9)
+    assert np.max(np.abs(flow.sample(t_via).velocity_rad_s)) > 0.05
+    np.testing.assert_allclose(flow.positions_at(flow.duration_s), c, atol=1e-9)
+    _assert_within_limits(dual_arm, flow, planner.limits)
+    # the shared Ruckig input must not keep the via velocities for later rest-to-rest plans
+    after = planner.plan(a, c)
+    np.testing.assert_allclose(after.sample(0.0).velocity_rad_s, 0.0, atol=1e-12)
