@@ -236,6 +236,9 @@ class DualArm:
            the gripper body leans away from it).
 
         So ``R_world = R_world_from_base @ rot_y(phi) @ rot_z(yaw) @ rot_x(pi)``.
+        With the default layout (bases yawed 0 and pi) the two arms' default grasp rotations are the
+        same world rotation: +90 deg in the left base and -90 deg in the right base both point tool x
+        along world +y.
         """
         if not np.isfinite(phi_rad):
             raise ConfigError(f"phi_rad must be finite, got {phi_rad}")
