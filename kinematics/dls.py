@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from kinematics.dual_arm import ARM_DOF, DualArm
+from kinematics.dual_arm import DualArm
 from kinematics.errors import ConfigError
 from kinematics.ik import IKResult
 from kinematics.pose import Pose
