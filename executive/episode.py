@@ -93,7 +93,8 @@ def _run(options, perception, services, cell, setup_wall_s) -> int:
     # "Folded" needs the whole fold sequence to have run and, where the cell can judge the result
     # (the simulator's ground truth), the judge to accept it.
     folded = sequence_done and (verdict is None or bool(verdict.success))
-    unfold_rows = [r for r in rows if r.phase == "unfold"]
+    executed = [r for r in rows if r.executed]
+    unfold_rows = [r for r in executed if r.phase == "unfold"]
     fold_rows = [r for r in rows if r.phase == "fold"]
     summary = {
         "tree": options.tree, "fabric": options.fabric, "init": options.init, "seed": options.seed,
@@ -103,8 +104,9 @@ def _run(options, perception, services, cell, setup_wall_s) -> int:
         "coverage_initial": initial, "coverage_final": final_coverage,
         "coverage_after_unfold": (fold_rows[0].coverage_before if fold_rows else None),
         "mesh_coverage_final": cell.ground_truth_coverage() if cell.ground_truth_coverage else None,
-        "actions": len(rows), "actions_succeeded": sum(r.success for r in rows),
-        "unfold_actions": len(unfold_rows), "fold_actions": len(fold_rows),
+        "actions": len(executed), "actions_succeeded": sum(r.success for r in executed),
+        "attempts": len(rows), "refused_attempts": len(rows) - len(executed),
+        "unfold_actions": len(unfold_rows), "fold_actions": sum(r.executed for r in fold_rows),
         "wall_time_s": result.wall_time_s, "setup_wall_time_s": setup_wall_s,
         "backend_time_s": result.backend_time_s, "ticks": result.ticks,
         "initial_state": cell.initial_state, "calibration": asdict(cell.calibration),
@@ -118,7 +120,7 @@ def _run(options, perception, services, cell, setup_wall_s) -> int:
     write_summary(summary, out / "summary.json")
     emit(f"summary: {result.status}, coverage {initial if initial is None else round(initial, 3)} -> "
          f"{final_coverage:.3f}, folded {'yes' if folded else 'no'}"
-         + (f" (judge: {verdict.reason or 'ok'})" if verdict is not None else "") + f", {len(rows)} actions, "
+         + (f" (judge: {verdict.reason or 'ok'})" if verdict is not None else "") + f", {len(executed)} actions ({len(rows) - len(executed)} refused plans), "
          f"{result.wall_time_s:.1f} s wall ({setup_wall_s:.1f} s setup), {result.backend_time_s:.1f} s simulated"
          + (f"; reason: {summary['failure_reason']}" if summary["failure_reason"] else "") + f" -> {out}")
     if result.interrupted:

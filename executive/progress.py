@@ -18,7 +18,8 @@ _BB = py_trees.blackboard.Blackboard
 
 @dataclass(frozen=True)
 class ActionRow:
-    index: int
+    index: int  # attempt number
+    executed: bool  # False: the skill refused its plan before moving (not an action)
     phase: str
     primitive: str
     label: str
@@ -77,7 +78,7 @@ class ProgressReporter:
                 still.append(rec)
                 continue
             image = save_overhead(after[1], self.out_dir / f"overhead_{rec.index:02d}_{rec.primitive}.png")
-            row = ActionRow(rec.index, rec.phase, rec.primitive, rec.label, rec.params, rec.success, rec.reason,
+            row = ActionRow(rec.index, rec.executed, rec.phase, rec.primitive, rec.label, rec.params, rec.success, rec.reason,
                             rec.coverage_before, after[0], rec.duration_s, image.name)
             self.rows.append(row)
             self.emit(self.format_row(row))
@@ -92,5 +93,6 @@ class ProgressReporter:
         before = "?" if row.coverage_before is None else f"{row.coverage_before:.3f}"
         after = "?" if row.coverage_after is None else f"{row.coverage_after:.3f}"
         outcome = "ok" if row.success else f"FAILED ({row.reason})"
-        return (f"action {row.index:2d} [{row.phase}] {row.primitive} {describe_params(row.params)}: "
+        kind = "action" if row.executed else "refused"
+        return (f"{kind} {row.index:2d} [{row.phase}] {row.primitive} {describe_params(row.params)}: "
                 f"coverage {before} -> {after}, {row.duration_s:.1f} s, {outcome}")

@@ -1,9 +1,11 @@
 """Episode bookkeeping shared by the unfold loop and the fold sequences: the action budget, the
 failures-in-a-row limit, and the per-action log the executive prints and plots.
 
-An *attempt* is one run of a skill leaf (successful or not); it counts toward the action budget
-(the paper's 20-action bound). A *failure* is an attempt whose skill failed, or an attempt that
-could not start (no grasp candidate, fold keypoints missing); three in a row end the episode.
+An *attempt* is one run of a skill leaf. It is an *action* (and counts toward the paper's
+20-action bound) when the robot moved, i.e. the backend clock advanced during the skill; a plan the
+skill refused before moving (unreachable, clearance) is logged but not counted. A *failure* is an
+attempt whose skill failed, or an attempt that could not start (no grasp candidate, fold keypoints
+missing); three in a row end the episode.
 """
 from __future__ import annotations
 
@@ -29,7 +31,8 @@ class AttemptSpec:
 
 @dataclass(frozen=True)
 class ActionRecord:
-    index: int  # 1-based action number within the episode
+    index: int  # 1-based attempt number within the episode
+    executed: bool  # the robot moved (counts toward the action budget)
     phase: str
     primitive: str
     params: Any
@@ -146,15 +149,17 @@ class RecordAttempt(py_trees.decorators.Decorator):
         ran = attempt is not None and result is not None
         success = status == Status.SUCCESS and (not ran or bool(result.success))
         if ran:
-            actions = _get(self.bb, ACTIONS_KEY, 0) + 1
-            self.bb.set(ACTIONS_KEY, actions)
+            executed = float(result.duration_s) > 0.0
+            if executed:
+                self.bb.set(ACTIONS_KEY, _get(self.bb, ACTIONS_KEY, 0) + 1)
+            log = _get(self.bb, ACTION_LOG_KEY, ())
             reason = "" if success else (result.reason or f"{attempt.primitive} failed")
-            record = ActionRecord(index=actions, phase=attempt.phase, primitive=attempt.primitive,
+            record = ActionRecord(index=len(log) + 1, executed=executed, phase=attempt.phase, primitive=attempt.primitive,
                                   params=attempt.params, label=attempt.label,
                                   coverage_before=_get(self.bb, OBS_COVERAGE_KEY, None),
                                   observation_index=_get(self.bb, OBS_COUNT_KEY, 0), success=success,
                                   reason=reason, duration_s=float(result.duration_s), time_s=self._now())
-            self.bb.set(ACTION_LOG_KEY, _get(self.bb, ACTION_LOG_KEY, ()) + (record,))
+            self.bb.set(ACTION_LOG_KEY, log + (record,))
         else:
             reason = "" if success else (_get(self.bb, FAILURE_REASON_KEY, "") or "the attempt could not start")
         if success:

@@ -39,7 +39,7 @@ def test_fold_towel_from_mild_dry_run(tmp_path):
     # The camera estimate tracks the simulator's mesh coverage (not a constant or a stale value).
     assert summary["mesh_coverage_final"] == pytest.approx(measured["mesh"], abs=1e-9)
     assert abs(summary["coverage_final"] - summary["mesh_coverage_final"]) < 0.12
-    assert summary["actions"] == len(summary["action_log"]) <= 4
+    assert summary["actions"] <= 4 and summary["attempts"] == len(summary["action_log"])
     for row in summary["action_log"]:
         assert (out / row["image"]).exists()
     assert (rc == 0) == (summary["status"] == "SUCCESS")

@@ -25,7 +25,8 @@ def test_towel_episode_on_fakes_writes_every_file(tmp_path):
     assert summary["coverage_final"] == pytest.approx(world.coverage)
     assert summary["coverage_initial"] == pytest.approx(0.3)
     n = summary["actions"]
-    assert n == len(summary["action_log"]) == len([ln for ln in lines if ln.startswith("action ")])
+    assert n == summary["attempts"] == len(summary["action_log"]) == len([ln for ln in lines
+                                                                         if ln.startswith("action ")])
     assert summary["fold_actions"] == 2 and summary["unfold_actions"] == n - 2
     for row in summary["action_log"]:
         assert (out / row["image"]).exists()

@@ -56,6 +56,7 @@ class FakeWorld:
     # Coverage added by one successful run of each skill.
     gain: dict = field(default_factory=lambda: {"fling": 0.25, "pick_place": 0.05, "pick_drag": 0.05, "fold": -0.2})
     # Per-skill queue of outcomes: True = success, or a failure reason string; empty = success.
+    # A reason starting with "refused" fails at once without moving (like a refused plan).
     outcomes: dict = field(default_factory=dict)
     ticks_per_skill: int = 3
     time_s: float = 0.0
@@ -69,6 +70,10 @@ class FakeWorld:
     def next_outcome(self, skill: str):
         q = self.outcomes.get(skill)
         return q.popleft() if q else True
+
+    def peek_outcome(self, skill: str):
+        q = self.outcomes.get(skill)
+        return q[0] if q else True
 
 
 class FakeBackend:
@@ -192,9 +197,11 @@ class FakeSkill(py_trees.behaviour.Behaviour):
         self.world.calls.append((self.name, self.skill, self.bb.get(self.params_key)))
 
     def update(self) -> Status:
-        self.backend.step()
+        refused = str(self.world.peek_outcome(self.skill)).startswith("refused")
+        if not refused:
+            self.backend.step()
         self._ticks += 1
-        if self._ticks < self.world.ticks_per_skill:
+        if self._ticks < self.world.ticks_per_skill and not refused:
             return Status.RUNNING
         outcome = self.world.next_outcome(self.skill)
         ok = outcome is True

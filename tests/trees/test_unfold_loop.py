@@ -92,6 +92,28 @@ def test_failed_attempt_falls_back_to_next_best_candidate():
     assert log[0].reason == "unreachable: left arm"
 
 
+def test_refused_plans_are_logged_but_not_counted_as_actions():
+    world = FakeWorld(coverage=0.3)
+    world.script("fling", "refused: clearance", "refused: unreachable")
+    root = build(world)
+    run_tree(root, world)
+    assert root.status == Status.SUCCESS
+    log = BB.get(ACTION_LOG_KEY)
+    assert [r.executed for r in log[:3]] == [False, False, True]
+    assert [r.index for r in log] == list(range(1, len(log) + 1))
+    assert BB.get(ACTIONS_KEY) == len(log) - 2
+
+
+def test_refusals_still_end_the_episode_after_three_in_a_row():
+    world = FakeWorld(coverage=0.3)
+    world.script("fling", "refused: a", "refused: b", "refused: c")
+    root = build(world, max_actions=1)
+    run_tree(root, world)
+    assert root.status == Status.FAILURE
+    assert BB.get(ACTIONS_KEY) == 0
+    assert BB.get(FAILURE_REASON_KEY).startswith("3 failed attempts in a row")
+
+
 def test_three_failures_in_a_row_end_the_episode():
     world = FakeWorld(coverage=0.3)
     world.script("fling", "unreachable: a", "unreachable: b", "no cloth grasped: c")
