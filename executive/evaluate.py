@@ -1,0 +1,273 @@
+"""``python -m executive.evaluate``: repeated dry-run trials, the paper's way.
+
+Each trial is one ``python -m executive.run`` episode (same code path a user runs) in its own
+folder ``OUT/trials/<policy>/seed-<n>/``; a trial whose ``summary.json`` exists is not rerun, so an
+interrupted evaluation resumes where it stopped. Trials run in ``--workers`` processes. At the end
+``results.json``, ``results.md`` (the paper's table layout) and ``coverage_per_action.png`` are
+written from all the trials' summaries.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from kinematics.errors import ConfigError
+
+POLICIES = ("multi", "fling", "pp", "pd", "pp+pd")
+POLICY_LABELS = {"multi": "Multi-primitive (Eq. 3 + Eq. 4)", "fling": "Fling", "pp": "P&P", "pd": "P&D",
+                 "pp+pd": "P&P+P&D"}
+INITS = ("crumpled", "mild", "tucked_sleeve", "flat")
+EXIT_USAGE = 2
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    fabric: str
+    init: str
+    policy: str
+    seed: int
+    task: str  # "unfold" or "fold"
+    max_actions: int
+    s1: float
+    out_dir: Path
+
+    @property
+    def tree(self) -> str:
+        return "unfold" if self.task == "unfold" else f"fold_{self.fabric}"
+
+    def argv(self) -> list[str]:
+        return ["--tree", self.tree, "--fabric", self.fabric, "--init", self.init, "--seed", str(self.seed),
+                "--max-actions", str(self.max_actions), "--policy", self.policy, "--s1", str(self.s1),
+                "--out", str(self.out_dir)]
+
+
+def run_trial(spec: TrialSpec) -> dict:
+    """Runs one episode in this (worker) process and returns its summary with the trial's spec."""
+    from executive.run import main
+
+    spec.out_dir.mkdir(parents=True, exist_ok=True)
+    log = (spec.out_dir / "run.log").open("w", encoding="utf-8")
+    t0 = time.perf_counter()
+    try:
+        from dataclasses import replace
+
+        from executive.run import default_services
+
+        services = replace(default_services(), emit=lambda line: print(line, file=log, flush=True))
+        rc = main(spec.argv(), services)
+    finally:
+        log.close()
+    summary_path = spec.out_dir / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    return {"policy": spec.policy, "seed": spec.seed, "exit_code": rc, "trial_wall_s": time.perf_counter() - t0,
+            **({"error": (spec.out_dir / "run.log").read_text()[-500:]} if not summary else {}), **summary}
+
+
+def load_done(spec: TrialSpec) -> dict | None:
+    p = spec.out_dir / "summary.json"
+    if not p.exists():
+        return None
+    return {"policy": spec.policy, "seed": spec.seed, "exit_code": None, **json.loads(p.read_text())}
+
+
+def coverage_curve(summary: dict) -> list[float]:
+    """Coverage before the first action, then after each executed action (refused plans moved nothing)."""
+    initial = summary.get("coverage_initial")
+    if initial is None:
+        return []
+    curve = [float(initial)]
+    for rec in summary.get("action_log", []):
+        if rec.get("executed", True) and rec.get("coverage_after") is not None:
+            curve.append(float(rec["coverage_after"]))
+    return curve
+
+
+def coverage_after(curve: list[float], n_actions: int) -> float:
+    """Coverage after ``n_actions`` actions; an episode that stopped earlier keeps its last value."""
+    return curve[min(n_actions, len(curve) - 1)]
+
+
+def _mean_std(values) -> tuple[float, float, int]:
+    v = np.asarray([x for x in values if x is not None and math.isfinite(x)], float)
+    return (float(v.mean()) if v.size else float("nan"), float(v.std()) if v.size else float("nan"), int(v.size))
+
+
+def aggregate(trials: list[dict], after_n: int) -> dict:
+    """Per-policy statistics."""
+    out = {}
+    for policy in sorted({t["policy"] for t in trials}, key=POLICIES.index):
+        rows = [t for t in trials if t["policy"] == policy and t.get("coverage_final") is not None]
+        curves = [coverage_curve(t) for t in rows]
+        curves = [c for c in curves if c]
+        folded = [bool(t.get("folded")) for t in rows]
+        used: dict[str, int] = {}
+        for t in rows:
+            for rec in t.get("action_log", []):
+                if rec.get("executed", True) and rec.get("phase") == "unfold":
+                    used[rec["primitive"]] = used.get(rec["primitive"], 0) + 1
+        m_final, s_final, n = _mean_std(t["coverage_final"] for t in rows)
+        m_init, _, _ = _mean_std(t.get("coverage_initial") for t in rows)
+        m_after, s_after, _ = _mean_std(coverage_after(c, after_n) for c in curves)
+        unfolded = [t.get("coverage_after_unfold") or t["coverage_final"] for t in rows]
+        m_unf, s_unf, _ = _mean_std(unfolded)
+        out[policy] = {
+            "trials": n, "failed_to_run": sum(1 for t in trials if t["policy"] == policy) - n,
+            "coverage_initial_mean": m_init, "coverage_final_mean": m_final, "coverage_final_std": s_final,
+            "coverage_unfolded_mean": m_unf, "coverage_unfolded_std": s_unf,
+            f"coverage_after_{after_n}_mean": m_after, f"coverage_after_{after_n}_std": s_after,
+            "fold_success_rate": (sum(folded) / len(folded)) if folded else float("nan"),
+            "actions_mean": _mean_std(t.get("actions") for t in rows)[0],
+            "wall_time_s_mean": _mean_std(t.get("wall_time_s") for t in rows)[0],
+            "sim_time_s_mean": _mean_std(t.get("backend_time_s") for t in rows)[0],
+            "primitives_used": used,
+            "mean_curve": _mean_curve(curves),
+        }
+    return out
+
+
+def _mean_curve(curves: list[list[float]], length: int | None = None) -> list[float]:
+    if not curves:
+        return []
+    n = length or max(len(c) for c in curves)
+    return [float(np.mean([coverage_after(c, i) for c in curves])) for i in range(n)]
+
+
+def markdown_table(stats: dict, meta: dict, after_n: int) -> str:
+    lines = [f"### {meta['fabric']} from `{meta['init']}` — task `{meta['task']}`, {meta['trials']} trials per "
+             f"policy, at most {meta['max_actions']} actions, S1 = {meta['s1']}",
+             "", f"| Policy | Trials | Initial cov. | Cov. after {after_n} | Final cov. | Fold success | Actions | "
+                 "Primitives used (unfold) | Sim s / trial | Wall s / trial |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for policy, s in stats.items():
+        used = ", ".join(f"{k} {v}" for k, v in sorted(s["primitives_used"].items())) or "—"
+        fold = "—" if meta["task"] == "unfold" else f"{s['fold_success_rate']:.2f}"
+        lines.append(f"| {POLICY_LABELS[policy]} | {s['trials']} | {s['coverage_initial_mean']:.3f} | "
+                     f"{s[f'coverage_after_{after_n}_mean']:.3f} ± {s[f'coverage_after_{after_n}_std']:.3f} | "
+                     f"{s['coverage_final_mean']:.3f} ± {s['coverage_final_std']:.3f} | {fold} | "
+                     f"{s['actions_mean']:.1f} | {used} | {s['sim_time_s_mean']:.0f} | {s['wall_time_s_mean']:.0f} |")
+    lines += ["", f"Command: `{meta['command']}`", ""]
+    return "\n".join(lines)
+
+
+_COLOURS = [(200, 90, 0), (0, 140, 0), (0, 0, 200), (150, 0, 150), (0, 150, 200)]
+
+
+def plot_curves(stats: dict, path: Path, title: str) -> Path:
+    """Mean coverage after each action, one line per policy (OpenCV: no plotting dependency)."""
+    w, h, m = 720, 420, 60
+    img = np.full((h, w, 3), 255, np.uint8)
+    n = max([len(s["mean_curve"]) for s in stats.values()] + [2]) - 1
+
+    def xy(i, c):
+        return int(m + i * (w - 2 * m - 120) / n), int(h - m - c * (h - 2 * m))
+
+    cv2.rectangle(img, (m, m), (w - m - 120, h - m), (0, 0, 0), 1)
+    for c in np.arange(0, 1.01, 0.2):
+        cv2.putText(img, f"{c:.1f}", (14, xy(0, c)[1] + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
+    for i in range(0, n + 1, max(1, n // 10)):
+        cv2.putText(img, str(i), (xy(i, 0)[0] - 4, h - m + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
+    for k, (policy, s) in enumerate(stats.items()):
+        col = _COLOURS[k % len(_COLOURS)]
+        pts = [xy(i, c) for i, c in enumerate(s["mean_curve"])]
+        for a, b in zip(pts, pts[1:]):
+            cv2.line(img, a, b, col, 2, cv2.LINE_AA)
+        cv2.putText(img, POLICY_LABELS[policy].split(" (")[0], (w - m - 110, m + 18 + 18 * k),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.45, col, 1, cv2.LINE_AA)
+    cv2.putText(img, title, (m, m - 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, "actions", (w // 2 - 40, h - 14), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
+    if not cv2.imwrite(str(path), img):
+        raise OSError(f"could not write {path}")
+    return path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m executive.evaluate", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--fabric", choices=("towel", "tshirt"), default="tshirt")
+    p.add_argument("--init", choices=INITS, default="crumpled")
+    p.add_argument("--policy", default="multi",
+                   help="comma-separated primitive sets: " + ", ".join(POLICIES) + " (one table row each)")
+    p.add_argument("--task", choices=("unfold", "fold"), default="fold",
+                   help="unfold only (the coverage tables) or unfold + fold (fold success)")
+    p.add_argument("--trials", type=int, default=25)
+    p.add_argument("--workers", type=int, default=1, help="parallel worker processes (one per core)")
+    p.add_argument("--seed-base", type=int, default=1000, help="trial i uses seed seed_base + i")
+    p.add_argument("--max-actions", type=int, default=20)
+    p.add_argument("--s1", type=float, default=0.65)
+    p.add_argument("--after", type=int, default=5, help="also report coverage after this many actions")
+    p.add_argument("--out", type=Path, default=None, help="default runs/eval-<fabric>-<init>-<task>/")
+    return p
+
+
+def _validate(a) -> list[str]:
+    policies = [x.strip() for x in a.policy.split(",") if x.strip()]
+    bad = [x for x in policies if x not in POLICIES]
+    if bad or not policies:
+        raise ConfigError(f"unknown policy {bad or a.policy!r}; known: {', '.join(POLICIES)}")
+    if a.init == "tucked_sleeve" and a.fabric != "tshirt":
+        raise ConfigError("--init tucked_sleeve needs --fabric tshirt")
+    for name in ("trials", "workers", "max_actions", "after"):
+        if getattr(a, name) < 1:
+            raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
+    return policies
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = build_parser().parse_args(argv)
+    try:
+        policies = _validate(a)
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    out = a.out or Path("runs") / f"eval-{a.fabric}-{a.init}-{a.task}"
+    specs = [TrialSpec(a.fabric, a.init, pol, a.seed_base + i, a.task, a.max_actions, a.s1,
+                       out / "trials" / pol.replace("+", "_") / f"seed-{a.seed_base + i}")
+             for pol in policies for i in range(a.trials)]
+    done = [d for d in (load_done(s) for s in specs) if d is not None]
+    todo = [s for s in specs if load_done(s) is None]
+    print(f"{len(specs)} trials ({len(done)} already done) -> {out}", file=sys.stderr)
+    t0 = time.perf_counter()
+    results = list(done)
+    try:
+        with ProcessPoolExecutor(max_workers=a.workers) as pool:
+            futures = {pool.submit(run_trial, s): s for s in todo}
+            for k, fut in enumerate(as_completed(futures), 1):
+                s = futures[fut]
+                try:
+                    r = fut.result()
+                except Exception as e:  # a crashed worker is a failed trial, not a crashed evaluation
+                    r = {"policy": s.policy, "seed": s.seed, "exit_code": None, "error": repr(e)}
+                results.append(r)
+                eta = (time.perf_counter() - t0) / k * (len(todo) - k)
+                cov = r.get("coverage_final")
+                print(f"[{k}/{len(todo)}] {s.policy} seed {s.seed}: coverage "
+                      f"{'n/a' if cov is None else f'{cov:.3f}'} folded {r.get('folded')} "
+                      f"actions {r.get('actions')}  (eta {eta / 60:.1f} min)", file=sys.stderr, flush=True)
+    except KeyboardInterrupt:
+        print("interrupted: finished trials are kept; rerun the same command to resume", file=sys.stderr)
+        return 130
+    stats = aggregate(results, a.after)
+    meta = {"fabric": a.fabric, "init": a.init, "task": a.task, "trials": a.trials, "max_actions": a.max_actions,
+            "s1": a.s1, "seed_base": a.seed_base,
+            "command": "python -m executive.evaluate " + " ".join(argv if argv is not None else sys.argv[1:])}
+    (out / "results.json").write_text(json.dumps({"meta": meta, "policies": stats,
+                                                  "trials": [{k: v for k, v in r.items() if k != "action_log"}
+                                                             for r in results]}, indent=2, default=str))
+    table = markdown_table(stats, meta, a.after)
+    (out / "results.md").write_text(table)
+    plot_curves(stats, out / "coverage_per_action.png", f"{a.fabric} from {a.init}: mean coverage per action")
+    print(table)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,52 @@
+import json
+
+import pytest
+
+from executive.evaluate import TrialSpec, aggregate, coverage_after, coverage_curve, load_done, main, markdown_table
+
+
+def _summary(policy, seed, covs, folded, primitives):
+    log = [{"executed": True, "phase": "unfold", "primitive": p, "coverage_after": c}
+           for p, c in zip(primitives, covs[1:])]
+    log.insert(1, {"executed": False, "phase": "unfold", "primitive": "fling", "coverage_after": None})
+    return {"policy": policy, "seed": seed, "coverage_initial": covs[0], "coverage_final": covs[-1],
+            "folded": folded, "actions": len(primitives), "action_log": log, "wall_time_s": 10.0,
+            "backend_time_s": 30.0}
+
+
+def test_curve_skips_refused_plans_and_holds_last_value():
+    s = _summary("multi", 0, [0.2, 0.5, 0.7], False, ["fling", "pick_place"])
+    curve = coverage_curve(s)
+    assert curve == [0.2, 0.5, 0.7]
+    assert coverage_after(curve, 5) == 0.7
+
+
+def test_aggregate_and_table():
+    trials = [_summary("multi", 0, [0.2, 0.6, 0.9], True, ["fling", "pick_place"]),
+              _summary("multi", 1, [0.3, 0.5], False, ["fling"]),
+              _summary("fling", 0, [0.2, 0.4], False, ["fling"])]
+    stats = aggregate(trials, after_n=1)
+    assert stats["multi"]["trials"] == 2
+    assert stats["multi"]["fold_success_rate"] == pytest.approx(0.5)
+    assert stats["multi"]["coverage_after_1_mean"] == pytest.approx(0.55)
+    assert stats["multi"]["primitives_used"] == {"fling": 2, "pick_place": 1}
+    assert stats["multi"]["mean_curve"] == pytest.approx([0.25, 0.55, 0.7])
+    md = markdown_table(stats, {"fabric": "tshirt", "init": "crumpled", "task": "fold", "trials": 2,
+                                "max_actions": 20, "s1": 0.65, "command": "x"}, 1)
+    assert "| Multi-primitive" in md and "| Fling |" in md and "0.50" in md
+
+
+def test_finished_trials_are_not_rerun(tmp_path):
+    spec = TrialSpec("towel", "mild", "multi", 3, "fold", 20, 0.65, tmp_path / "t")
+    assert load_done(spec) is None
+    spec.out_dir.mkdir(parents=True)
+    (spec.out_dir / "summary.json").write_text(json.dumps({"coverage_final": 0.9}))
+    assert load_done(spec)["coverage_final"] == 0.9
+
+
+@pytest.mark.parametrize("argv,msg", [(["--policy", "multi,sock"], "unknown policy"),
+                                      (["--fabric", "towel", "--init", "tucked_sleeve"], "tshirt"),
+                                      (["--trials", "0"], "--trials")])
+def test_bad_options_are_one_line_errors(argv, msg, capsys):
+    assert main(argv) == 2
+    assert msg in capsys.readouterr().err
