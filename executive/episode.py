@@ -58,10 +58,10 @@ def _run(options, perception, services, cell, setup_wall_s) -> int:
     root = _build_tree(options, perception, services.leaves, config)
     dumps = write_tree_dumps(root, out)
     tree = py_trees.trees.BehaviourTree(root)
-    tree.setup(**cell.setup_kwargs)
+    progress = ProgressReporter(out, emit)
+    tree.setup(observation_listener=progress.on_observation, **cell.setup_kwargs)
     trace = TraceRecorder(out / "trace.jsonl", clock=backend.time_s)
     trace.attach(tree)
-    progress = ProgressReporter(out, emit)
     emit(f"{options.tree}: {options.fabric} from {options.init} (seed {options.seed}), "
          f"initial mesh coverage {cell.initial_state.get('mesh_coverage', float('nan')):.3f}")
     try:

@@ -11,7 +11,7 @@ import numpy as np
 import py_trees
 
 from executive.report import save_overhead
-from trees.keys import ACTION_LOG_KEY, OBS_COUNT_KEY, OBS_COVERAGE_KEY, OBS_FRAME_KEY
+from trees.keys import ACTION_LOG_KEY
 
 _BB = py_trees.blackboard.Blackboard
 
@@ -58,13 +58,13 @@ class ProgressReporter:
     def _get(self, key, default=None):
         return _BB.storage.get(key, default)
 
+    def on_observation(self, count, frame, mask, coverage, keypoints) -> None:
+        """Observe's listener (tree.setup(observation_listener=...))."""
+        self.observations[count] = (float(coverage), frame.rgb)
+        if count == 1:
+            save_overhead(frame.rgb, self.out_dir / "overhead_00_initial.png")
+
     def on_tick(self, tree=None) -> None:
-        count = self._get(OBS_COUNT_KEY, 0)
-        if count and count not in self.observations:
-            frame = self._get(OBS_FRAME_KEY)
-            self.observations[count] = (float(self._get(OBS_COVERAGE_KEY)), frame.rgb)
-            if count == 1:
-                save_overhead(frame.rgb, self.out_dir / "overhead_00_initial.png")
         log = self._get(ACTION_LOG_KEY, ()) or ()
         self._pending.extend(log[self._seen_records:])
         self._seen_records = len(log)

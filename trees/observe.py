@@ -42,6 +42,7 @@ class Observe(py_trees.behaviour.Behaviour):
         self.detector = detector
         self.camera = camera
         self.backend = None
+        self.listener = None
         self.bb = self.attach_blackboard_client(name=name)
         for key in (OBS_FRAME_KEY, OBS_MASK_KEY, OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_COUNT_KEY,
                     FAILURE_REASON_KEY):
@@ -51,6 +52,9 @@ class Observe(py_trees.behaviour.Behaviour):
         if kwargs.get("backend") is None:
             raise FabricFoldError(f"{self.name}: setup() needs backend=<RobotBackend>")
         self.backend = kwargs["backend"]
+        # Optional: called as listener(count, frame, mask, coverage, keypoints) after every
+        # observation, so a reporter sees each one even when two happen within one tick.
+        self.listener = kwargs.get("observation_listener")
         if self.coverage_model is None:
             if kwargs.get("coverage") is None:
                 raise FabricFoldError(f"{self.name}: setup() needs coverage=<estimator with coverage(mask)>")
@@ -75,5 +79,7 @@ class Observe(py_trees.behaviour.Behaviour):
         self.bb.set(OBS_KEYPOINTS_KEY, keypoints)
         count = self.bb.get(OBS_COUNT_KEY) if self.bb.exists(OBS_COUNT_KEY) else 0
         self.bb.set(OBS_COUNT_KEY, count + 1)
+        if self.listener is not None:
+            self.listener(count + 1, frame, mask, coverage, keypoints)
         self.feedback_message = f"coverage {coverage:.3f}, keypoints {', '.join(keypoints.detected) or 'none'}"
         return Status.SUCCESS

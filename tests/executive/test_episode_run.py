@@ -75,3 +75,17 @@ def test_ctrl_c_terminates_skills_flushes_trace_exit_130(tmp_path):
     assert trace[-1]["event"] == "interrupted"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "INTERRUPTED"
+
+
+def test_refused_first_attempt_keeps_initial_coverage_and_pairs_observations(tmp_path):
+    # The initial observation, a refused plan and the next observation all happen in one tick.
+    world = FakeWorld(coverage=0.3)
+    world.script("fling", "refused: clearance")
+    lines = []
+    out = tmp_path / "run"
+    assert main(["--tree", "unfold", "--out", str(out)], services=fake_services(world, lines=lines)) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["coverage_initial"] == pytest.approx(0.3)
+    assert summary["refused_attempts"] == 1 and summary["attempts"] == summary["actions"] + 1
+    assert lines[1].startswith("refused  1") and "coverage 0.300 -> 0.300" in lines[1]
+    assert lines[2].startswith("action  2") and "coverage 0.300 -> 0.550" in lines[2]
