@@ -16,7 +16,7 @@ import hashlib
 import json
 import math
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -86,6 +86,14 @@ class StateGenerator:
         rng = np.random.default_rng([_GENERATOR_VERSION, STATES.index(name), int(seed)])
         getattr(self, f"_{name}")(world, rng)
         return world.cloth_nodes_m(), world.mesh_coverage()
+
+    def generate_fresh(self, world, name: str, seed: int) -> tuple[np.ndarray, float]:
+        """Generate in a new world built like ``world``: pybullet's contact caches make results
+        depend on a world's history, a fresh world makes them depend on (config, name, seed) only."""
+        from sim.world import PybulletWorld
+
+        with PybulletWorld(replace(world.config, gui=False), world.dual_arm) as scratch:
+            return self.generate(scratch, name, seed)
 
     def _settle(self, world) -> None:
         world.settle(self.config.settle_max_s)
@@ -245,6 +253,8 @@ class InitialStates:
             world.set_cloth_state(nodes)
             world.settle(0.5)
             return GeneratedState(name, int(seed), world.cloth_nodes_m(), cov, True)
-        nodes, cov = self.generator.generate(world, name, seed)
+        nodes, cov = self.generator.generate_fresh(world, name, seed)
         self.cache.save(world, name, seed, nodes, cov)
-        return GeneratedState(name, int(seed), nodes, cov, False)
+        world.set_cloth_state(nodes)
+        world.settle(0.5)
+        return GeneratedState(name, int(seed), world.cloth_nodes_m(), cov, False)

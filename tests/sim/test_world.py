@@ -1,0 +1,182 @@
+import dataclasses
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from kinematics.errors import ConfigError, FabricFoldError
+from skills.backend import GraspReport, RobotBackend
+from sim.errors import BusyError, SimError, UnknownName
+from sim.scripted import ScriptedArms
+from sim.world import GraspResult, stability_problem
+
+
+class LinearPath:
+    """Straight joint-space interpolation (a stand-in for a Ruckig trajectory)."""
+
+    def __init__(self, q0, q1, duration_s):
+        self.q0, self.q1, self.duration_s = np.asarray(q0, float), np.asarray(q1, float), duration_s
+
+    def positions_at(self, t_s):
+        s = min(max(t_s / self.duration_s, 0.0), 1.0)
+        return self.q0 + (self.q1 - self.q0) * s
+
+
+@pytest.fixture()
+def world(towel_world):
+    w = towel_world
+    w.stop()
+    for arm in ("left", "right"):
+        w.open_gripper(arm)
+    w.set_joint_positions_rad(w.dual_arm.q_home_rad)
+    w.set_cloth_state(w.flat_nodes_m())
+    w.settle(1.0)
+    return w
+
+
+def test_is_a_robot_backend_and_grasp_result_matches_report(world):
+    assert isinstance(world, RobotBackend)
+    assert [f.name for f in dataclasses.fields(GraspResult)] == [f.name for f in dataclasses.fields(GraspReport)]
+    assert world.control_period_s == pytest.approx(1 / 30, rel=0.05)
+
+
+def test_arms_load_from_the_urdf_at_dual_arm_base_poses(world):
+    da = world.dual_arm
+    for arm in ("left", "right"):
+        body, c = world.arms.body[arm], world.client
+        com_pos, com_quat = p.getBasePositionAndOrientation(body, physicsClientId=c)
+        # pybullet reports the base's inertial frame; undo the URDF's inertial offset.
+        inertial_pos, inertial_quat = p.getDynamicsInfo(body, -1, physicsClientId=c)[3:5]
+        inv_pos, inv_quat = p.invertTransform(inertial_pos, inertial_quat)
+        pos, quat = p.multiplyTransforms(com_pos, com_quat, inv_pos, inv_quat)
+        np.testing.assert_allclose(pos, da.base_pose(arm).position_m, atol=1e-9)
+        rot = np.array(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        np.testing.assert_allclose(rot, da.base_pose(arm).rotation, atol=1e-6)
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        q = rng.uniform(da.q_lower_rad * 0.5, da.q_upper_rad * 0.5)
+        world.set_joint_positions_rad(q)
+        np.testing.assert_allclose(world.joint_positions_rad(), q, atol=1e-9)
+        for arm in ("left", "right"):
+            fk = da.fk(arm, q[da.arm_slice(arm)]).position_m
+            np.testing.assert_allclose(world.tool_position_m(arm), fk, atol=1e-4)
+
+
+def test_execute_follows_the_path_and_kinematic_stepping_skips_physics_at_rest(world):
+    q0 = world.joint_positions_rad()
+    q1 = q0 + 0.2
+    t0, steps0 = world.time_s(), world.n_physics_steps
+    world.execute(LinearPath(q0, q1, 0.5))
+    assert world.busy
+    mid = None
+    while world.step():
+        if mid is None and world.time_s() - t0 >= 0.25:
+            mid = (world.time_s() - t0, world.joint_positions_rad())
+    np.testing.assert_allclose(world.joint_positions_rad(), q1, atol=1e-6)
+    np.testing.assert_allclose(mid[1], q0 + 0.2 * mid[0] / 0.5, atol=1e-6)
+    assert world.time_s() - t0 == pytest.approx(0.5, abs=world.control_period_s)
+    assert world.n_physics_steps == steps0, "nothing grasped and cloth resting: no physics needed"
+
+
+def test_execute_refuses_bad_trajectories(world):
+    q = world.joint_positions_rad()
+    with pytest.raises(SimError, match="away from the current joints"):
+        world.execute(LinearPath(q + 0.5, q, 1.0))
+    with pytest.raises(ConfigError):
+        world.execute(LinearPath(q[:7], q[:7], 1.0))
+    with pytest.raises(ConfigError):
+        world.execute(object())
+    world.execute(LinearPath(q, q, 1.0))
+    with pytest.raises(BusyError):
+        world.hold(1.0)
+    world.stop()
+    assert not world.busy
+
+
+def test_hold_until_settled_ends_early_and_fixed_hold_lasts(world):
+    t0 = world.time_s()
+    world.hold(2.0, until_settled=True)
+    while world.step():
+        pass
+    assert world.time_s() - t0 < 0.3
+    t0 = world.time_s()
+    world.hold(0.5, until_settled=False)
+    while world.step():
+        pass
+    assert world.time_s() - t0 == pytest.approx(0.5, abs=world.control_period_s)
+    with pytest.raises(ConfigError):
+        world.hold(float("nan"))
+
+
+def _put_tool_at(world, arm, point):
+    arms = ScriptedArms(world)
+    q = world.joint_positions_rad().copy()
+    q[world.dual_arm.arm_slice(arm)] = arms.solve(arm, point)
+    world.set_joint_positions_rad(q)
+
+
+def test_close_gripper_away_from_cloth_catches_nothing(world):
+    _put_tool_at(world, "right", [0.3, 0.0, 0.2])
+    rep = world.close_gripper("right")
+    assert rep == GraspResult("right", False, 0)
+    assert not world.is_holding("right")
+    world.open_gripper("right")
+    with pytest.raises(UnknownName):
+        world.close_gripper("middle")
+
+
+def test_close_gripper_on_cloth_anchors_a_patch_and_open_releases(world):
+    corner = world.keypoint_positions_m()["corner3"]
+    _put_tool_at(world, "right", corner + [0, 0, 0.004])
+    rep = world.close_gripper("right")
+    assert rep.caught_cloth and rep.n_cloth_nodes >= 3
+    assert world.is_holding("right") and world.garment.keypoints["corner3"] in world.held_nodes("right")
+    steps0 = world.n_physics_steps
+    world.hold(0.2, until_settled=False)
+    while world.step():
+        pass
+    assert world.n_physics_steps > steps0, "holding cloth: physics must run"
+    with pytest.raises(SimError):
+        world.set_cloth_state(world.flat_nodes_m())
+    world.open_gripper("right")
+    assert not world.is_holding("right") and world.held_nodes("right") == ()
+
+
+def test_set_cloth_state_validates_shape(world):
+    with pytest.raises(ConfigError):
+        world.set_cloth_state(np.zeros((3, 3)))
+    with pytest.raises(ConfigError):
+        world.set_cloth_state(np.full_like(world.flat_nodes_m(), np.nan))
+
+
+def test_errors_are_fabricfold_errors():
+    assert issubclass(SimError, FabricFoldError) and issubclass(UnknownName, ConfigError)
+
+
+def test_stability_problem_flags_nan_far_and_sunk_nodes():
+    ok = np.zeros((4, 3))
+    assert stability_problem(ok) == ""
+    assert "explosion" in stability_problem(np.full((4, 3), np.nan))
+    assert "explosion" in stability_problem(np.array([[0, 0, 0], [5.0, 0, 0]]))
+    assert "fall-through" in stability_problem(np.array([[0, 0, 0], [0.1, 0, -0.2]]))
+
+
+@pytest.mark.slow
+def test_grasp_lift_place_moves_the_grasped_node_within_3cm(world):
+    arms = ScriptedArms(world)
+    node = world.garment.keypoints["corner3"]
+    start = world.cloth_nodes_m()[node]
+    target = np.array([0.05, -0.05, 0.0])
+    arms.move({"right": start + [0, 0, 0.08]})
+    arms.move({"right": start + [0, 0, 0.003]})
+    assert world.close_gripper("right").caught_cloth
+    arms.move({"right": start + [0, 0, 0.15]})
+    assert world.cloth_nodes_m()[node][2] > 0.12, "the grasped corner did not come up with the gripper"
+    arms.move({"right": target + [0, 0, 0.15]})
+    arms.move({"right": target + [0, 0, 0.02]})
+    world.open_gripper("right")
+    world.settle(3.0)
+    final = world.cloth_nodes_m()[node]
+    assert np.linalg.norm(final[:2] - target[:2]) < 0.03
+    assert final[2] < 0.03
+    assert stability_problem(world.cloth_nodes_m()) == ""
