@@ -3,9 +3,12 @@ failures-in-a-row limit, and the per-action log the executive prints and plots.
 
 An *attempt* is one run of a skill leaf. It is an *action* (and counts toward the paper's
 20-action bound) when the robot moved, i.e. the backend clock advanced during the skill; a plan the
-skill refused before moving (unreachable, clearance) is logged but not counted. A *failure* is an
-attempt whose skill failed, or an attempt that could not start (no grasp candidate, fold keypoints
-missing); three in a row end the episode.
+skill refused before moving (unreachable, clearance) is logged but not counted.
+
+A *failure* is an executed attempt whose skill failed, or an attempt that could not start (no
+grasp candidate left, fold keypoints missing); three in a row end the episode. In the unfold loop
+every failed attempt falls back to the next-best candidate of the same choice; a refused plan only
+counts as a failure when it was the choice's last candidate (the whole choice was unreachable).
 """
 from __future__ import annotations
 
@@ -15,7 +18,8 @@ from typing import Any
 import py_trees
 from py_trees.common import Access, Status
 
-from trees.keys import (ACTION_LOG_KEY, ACTIONS_KEY, ATTEMPT_KEY, FAILURE_REASON_KEY, FAILURES_IN_ROW_KEY,
+from trees.keys import (ACTION_LOG_KEY, ACTIONS_KEY, ATTEMPT_KEY, CANDIDATE_INDEX_KEY, CANDIDATES_KEY,
+                        FAILURE_REASON_KEY, FAILURES_IN_ROW_KEY, FALLBACK_KEY,
                         FOLDED_KEY, OBS_COUNT_KEY, OBS_COVERAGE_KEY, SKILL_RESULT_KEY)
 
 
@@ -56,7 +60,7 @@ class InitEpisode(py_trees.behaviour.Behaviour):
         super().__init__(name=name)
         self.bb = self.attach_blackboard_client(name=name)
         for key in (ACTIONS_KEY, FAILURES_IN_ROW_KEY, FAILURE_REASON_KEY, ACTION_LOG_KEY, FOLDED_KEY,
-                    ATTEMPT_KEY, SKILL_RESULT_KEY):
+                    ATTEMPT_KEY, SKILL_RESULT_KEY, FALLBACK_KEY):
             self.bb.register_key(key, access=Access.WRITE)
 
     def update(self) -> Status:
@@ -65,6 +69,7 @@ class InitEpisode(py_trees.behaviour.Behaviour):
         self.bb.set(FAILURE_REASON_KEY, "")
         self.bb.set(ACTION_LOG_KEY, ())
         self.bb.set(FOLDED_KEY, False)
+        self.bb.set(FALLBACK_KEY, False)
         self.bb.set(ATTEMPT_KEY, None)
         self.bb.set(SKILL_RESULT_KEY, None)
         return Status.SUCCESS
@@ -123,14 +128,17 @@ class RecordAttempt(py_trees.decorators.Decorator):
     attempt so the surrounding loop goes on (the BudgetGuard decides when to stop); otherwise the
     child's status passes through (for a Retry above it)."""
 
-    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, swallow_failure: bool):
+    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, swallow_failure: bool,
+                 candidate_fallback: bool = False):
         super().__init__(name=name, child=child)
         self.swallow_failure = swallow_failure
+        self.candidate_fallback = candidate_fallback
         self.backend = None
         self.bb = self.attach_blackboard_client(name=name)
-        for key in (ATTEMPT_KEY, SKILL_RESULT_KEY, OBS_COVERAGE_KEY, OBS_COUNT_KEY):
+        for key in (ATTEMPT_KEY, SKILL_RESULT_KEY, OBS_COVERAGE_KEY, OBS_COUNT_KEY, CANDIDATES_KEY,
+                    CANDIDATE_INDEX_KEY):
             self.bb.register_key(key, access=Access.READ)
-        for key in (ACTIONS_KEY, FAILURES_IN_ROW_KEY, FAILURE_REASON_KEY, ACTION_LOG_KEY):
+        for key in (ACTIONS_KEY, FAILURES_IN_ROW_KEY, FAILURE_REASON_KEY, ACTION_LOG_KEY, FALLBACK_KEY):
             self.bb.register_key(key, access=Access.WRITE)
 
     def setup(self, **kwargs) -> None:
@@ -148,6 +156,7 @@ class RecordAttempt(py_trees.decorators.Decorator):
         in_row = _get(self.bb, FAILURES_IN_ROW_KEY, 0)
         ran = attempt is not None and result is not None
         success = status == Status.SUCCESS and (not ran or bool(result.success))
+        executed = False
         if ran:
             executed = float(result.duration_s) > 0.0
             if executed:
@@ -164,12 +173,22 @@ class RecordAttempt(py_trees.decorators.Decorator):
             reason = "" if success else (_get(self.bb, FAILURE_REASON_KEY, "") or "the attempt could not start")
         if success:
             self.bb.set(FAILURES_IN_ROW_KEY, 0)
+            self.bb.set(FALLBACK_KEY, False)
             self.feedback_message = "attempt succeeded"
             return Status.SUCCESS
-        self.bb.set(FAILURES_IN_ROW_KEY, in_row + 1)
+        left = self._candidates_left() if self.candidate_fallback else 0
+        self.bb.set(FALLBACK_KEY, left > 0)
+        if not (ran and not executed and left > 0):
+            self.bb.set(FAILURES_IN_ROW_KEY, in_row + 1)
         self.bb.set(FAILURE_REASON_KEY, reason)
         self.feedback_message = f"attempt failed: {reason}"
         return Status.SUCCESS if self.swallow_failure else Status.FAILURE
+
+
+    def _candidates_left(self) -> int:
+        if not (self.bb.exists(CANDIDATES_KEY) and self.bb.exists(CANDIDATE_INDEX_KEY)):
+            return 0
+        return len(self.bb.get(CANDIDATES_KEY)) - self.bb.get(CANDIDATE_INDEX_KEY)
 
 
 class MarkFolded(py_trees.behaviour.Behaviour):

@@ -11,7 +11,7 @@ from kinematics.errors import FabricFoldError
 from perception.grasping.base import GraspAction, GraspPolicy
 from skills.params import LineGraspParams, PickPlaceParams
 from trees.episode import AttemptSpec
-from trees.keys import (ATTEMPT_KEY, CANDIDATE_INDEX_KEY, CANDIDATES_KEY, FAILURE_REASON_KEY, FAILURES_IN_ROW_KEY,
+from trees.keys import (ATTEMPT_KEY, CANDIDATE_INDEX_KEY, CANDIDATES_KEY, FAILURE_REASON_KEY, FALLBACK_KEY,
                         OBS_FRAME_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY, PARAMS_KEYS, PRIMITIVE_KEY)
 
 
@@ -72,13 +72,13 @@ class FallbackCandidateLeft(py_trees.behaviour.Behaviour):
     def __init__(self, name: str):
         super().__init__(name=name)
         self.bb = self.attach_blackboard_client(name=name)
-        for key in (FAILURES_IN_ROW_KEY, CANDIDATES_KEY, CANDIDATE_INDEX_KEY):
+        for key in (FALLBACK_KEY, CANDIDATES_KEY, CANDIDATE_INDEX_KEY):
             self.bb.register_key(key, access=Access.READ)
 
     def update(self) -> Status:
         if not (self.bb.exists(CANDIDATES_KEY) and self.bb.exists(CANDIDATE_INDEX_KEY)):
             return Status.FAILURE
-        failed_last = self.bb.exists(FAILURES_IN_ROW_KEY) and self.bb.get(FAILURES_IN_ROW_KEY) > 0
+        failed_last = self.bb.exists(FALLBACK_KEY) and self.bb.get(FALLBACK_KEY)
         left = len(self.bb.get(CANDIDATES_KEY)) - self.bb.get(CANDIDATE_INDEX_KEY)
         self.feedback_message = f"{left} untried candidates"
         return Status.SUCCESS if failed_last and left > 0 else Status.FAILURE

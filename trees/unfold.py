@@ -10,7 +10,9 @@
             grasp choice                    Selector
               next-best candidate left?     after a failed attempt: reuse the candidate list
               choose action                 Eq. 3/Eq. 4, then the grasp policy's candidates
-            record unfold attempt           counts/logs; a failed attempt does not end the loop
+            record unfold attempt           counts/logs; failure -> next-best candidate next time
+                                            (a refused plan counts as a failure only when it
+                                            was the choice's last candidate)
               unfold attempt                clear, use next candidate, run the chosen skill
             observe (after action)
 """
@@ -59,7 +61,7 @@ def build_unfold(fabric: str, leaves: SkillLeaves, perception: PerceptionKit, co
                 ChoosePrimitive(name="choose primitive (Eq. 3/Eq. 4)", pairs=config.pairs_for(fabric), rng=rng,
                                 config=config.policy),
                 ChooseGrasps(name="grasp candidates", policy=perception.grasp_policy, k=config.grasp_candidates)])]),
-        RecordAttempt(name="record unfold attempt", child=attempt, swallow_failure=True),
+        RecordAttempt(name="record unfold attempt", child=attempt, swallow_failure=True, candidate_fallback=True),
         observe("observe (after action)")])
     return Seq(name="unfold", memory=True, children=[
         observe("observe (initial)"),

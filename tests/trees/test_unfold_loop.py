@@ -104,13 +104,27 @@ def test_refused_plans_are_logged_but_not_counted_as_actions():
     assert BB.get(ACTIONS_KEY) == len(log) - 2
 
 
-def test_refusals_still_end_the_episode_after_three_in_a_row():
+def test_a_choice_whose_candidates_are_all_refused_counts_as_one_failure():
+    world = FakeWorld(coverage=0.3)
+    world.script("fling", *["refused: clearance"] * 5, "no cloth grasped: x", "refused: y")
+    root = build(world)
+    run_tree(root, world)
+    assert root.status == Status.SUCCESS
+    log = BB.get(ACTION_LOG_KEY)
+    assert [r.params.center_px[0] for r in log[:5]] == [10.0, 11.0, 12.0, 13.0, 14.0]
+    # 5 refusals (1 failure), an executed failure (2), then a refusal with candidates left (still 2),
+    # then a success: the episode goes on.
+    assert [r.success for r in log[:8]] == [False] * 7 + [True]
+
+
+def test_refusals_end_the_episode_when_every_choice_is_refused_three_times():
     world = FakeWorld(coverage=0.3)
     world.script("fling", "refused: a", "refused: b", "refused: c")
-    root = build(world, max_actions=1)
+    root = build(world, FakeGraspPolicy(n=1))
     run_tree(root, world)
     assert root.status == Status.FAILURE
     assert BB.get(ACTIONS_KEY) == 0
+    assert len(world.calls) == 3
     assert BB.get(FAILURE_REASON_KEY).startswith("3 failed attempts in a row")
 
 
