@@ -54,17 +54,22 @@ class Cell:
         return replace(config, unfold=replace(config.unfold, same_side_pairs=pairs))
 
 
-def _flat_d0(frame, mask, perception: PerceptionKit, world) -> tuple[dict, str]:
-    kps = perception.detector.detect(frame, mask, "tshirt")
-    probe = tshirt_same_side_pairs(1.0)
-    measured = {m.side: m.distance_m for m in same_side_measures(kps, frame.camera, probe)}
-    if set(measured) == {"left", "right"}:
-        return measured, "flat capture"
+def _flat_d0(frame, mask, perception: PerceptionKit, world, tolerance: float = 0.25) -> tuple[dict, str]:
+    """d0 per side from the detector on the flat capture, unless it misses a keypoint or disagrees
+    with the garment model by more than ``tolerance`` (e.g. an arm hides a shoulder)."""
     model = world.garment.keypoints
     flat = world.flat_nodes_m()
-    d0 = {s: float(np.linalg.norm(flat[model[f"{s}_shoulder"], :2] - flat[model[f"{s}_sleeve"], :2]))
-          for s in ("left", "right")}
-    return d0, "garment model"
+    modelled = {s: float(np.linalg.norm(flat[model[f"{s}_shoulder"], :2] - flat[model[f"{s}_sleeve"], :2]))
+                for s in ("left", "right")}
+    kps = perception.detector.detect(frame, mask, "tshirt")
+    measured = {m.side: m.distance_m for m in same_side_measures(kps, frame.camera, tshirt_same_side_pairs(1.0))}
+    if set(measured) != {"left", "right"}:
+        return modelled, f"garment model (flat capture missed {sorted({'left', 'right'} - set(measured))})"
+    off = {s: abs(measured[s] / modelled[s] - 1) for s in measured}
+    if max(off.values()) > tolerance:
+        detail = ", ".join(f"{s} {measured[s]:.3f} m vs {modelled[s]:.3f} m" for s in ("left", "right"))
+        return modelled, f"garment model (flat capture disagreed: {detail})"
+    return measured, "flat capture"
 
 
 def build_sim_cell(request: CellRequest, perception: PerceptionKit) -> Cell:

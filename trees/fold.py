@@ -13,16 +13,21 @@ Node names avoid ':' because Graphviz reads "a:b" as node a, port b.
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import py_trees
 from py_trees.common import Access, Status
 
 from kinematics.errors import FabricFoldError
+from skills.params import PickPlaceParams
 from trees.config import UnfoldConfig
 from trees.deps import PerceptionKit, SkillLeaves
 from trees.episode import AttemptSpec, BudgetGuard, ClearAttempt, RecordAttempt
 from trees.fold_plans import FoldStep
-from trees.keys import ATTEMPT_KEY, FAILURE_REASON_KEY, OBS_KEYPOINTS_KEY, PARAMS_KEYS
+from trees.keys import ACTION_LOG_KEY, ATTEMPT_KEY, FAILURE_REASON_KEY, OBS_KEYPOINTS_KEY, PARAMS_KEYS
 from trees.observe import Observe
+
+_RETRY_ARMS = ("left", "right")
 
 Seq = py_trees.composites.Sequence
 
@@ -33,10 +38,21 @@ class PlanFoldStep(py_trees.behaviour.Behaviour):
     def __init__(self, name: str, step: FoldStep):
         super().__init__(name=name)
         self.step = step
+        self.label = f"fold step: {step.label}"
         self.bb = self.attach_blackboard_client(name=name)
         self.bb.register_key(OBS_KEYPOINTS_KEY, access=Access.READ)
+        self.bb.register_key(ACTION_LOG_KEY, access=Access.READ)
         for key in (PARAMS_KEYS[step.skill], ATTEMPT_KEY, FAILURE_REASON_KEY):
             self.bb.register_key(key, access=Access.WRITE)
+
+    def _failed_tries(self) -> int:
+        """How many times in a row this step has just failed (from the episode's action log)."""
+        n = 0
+        for rec in reversed(self.bb.get(ACTION_LOG_KEY) if self.bb.exists(ACTION_LOG_KEY) else ()):
+            if rec.label != self.label or rec.success:
+                break
+            n += 1
+        return n
 
     def update(self) -> Status:
         try:
@@ -45,8 +61,13 @@ class PlanFoldStep(py_trees.behaviour.Behaviour):
             self.bb.set(FAILURE_REASON_KEY, str(e))
             self.feedback_message = str(e)
             return Status.FAILURE
+        tries = self._failed_tries()
+        if isinstance(params, PickPlaceParams) and tries:
+            # The first try lets the skill pick the arm; retries force each arm in turn, since a
+            # one-arm step the chosen arm cannot plan may suit the other.
+            params = replace(params, arm=_RETRY_ARMS[(tries - 1) % len(_RETRY_ARMS)])
         self.bb.set(PARAMS_KEYS[self.step.skill], params)
-        self.bb.set(ATTEMPT_KEY, AttemptSpec("fold", self.step.skill, params, f"fold step: {self.step.label}"))
+        self.bb.set(ATTEMPT_KEY, AttemptSpec("fold", self.step.skill, params, self.label))
         self.feedback_message = f"{self.step.skill}: {params}"
         return Status.SUCCESS
 

@@ -69,6 +69,17 @@ def test_failed_fold_step_is_retried_then_succeeds():
     run_tree(root, world)
     assert root.status == Status.SUCCESS
     assert [n for n, _, _ in world.calls][:2] == ["pick_place (left sleeve)", "pick_place (left sleeve)"]
+    # The first try leaves the arm to the skill; the retry forces one arm.
+    assert world.calls[0][2].arm is None and world.calls[1][2].arm == "left"
+
+
+def test_sleeve_retries_try_each_arm():
+    world = FakeWorld(coverage=0.9)
+    world.script("pick_place", "unreachable: a", "unreachable: b", True)
+    root = shirt_tree(world)
+    run_tree(root, world)
+    assert root.status == Status.SUCCESS
+    assert [p.arm for _, _, p in world.calls[:3]] == [None, "left", "right"]
 
 
 def test_three_failures_of_a_fold_step_end_with_reason():
