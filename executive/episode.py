@@ -8,6 +8,7 @@ from dataclasses import asdict
 import numpy as np
 import py_trees
 
+from executive.exit_codes import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from executive.loop import LoopConfig, run_loop
 from executive.progress import ProgressReporter
 from executive.report import plot_coverage, write_summary, write_tree_dumps
@@ -15,7 +16,6 @@ from executive.trace import TraceRecorder
 from trees.keys import FAILURE_REASON_KEY, FOLDED_KEY, OBS_COVERAGE_KEY
 from trees.registry import factory
 
-EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
 
 def _build_tree(options, perception, leaves_fn, config):

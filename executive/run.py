@@ -9,18 +9,17 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from dataclasses import dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Callable
 
+from executive.exit_codes import EXIT_FAILED, EXIT_USAGE
 from kinematics.errors import ConfigError, FabricFoldError, MissingWeights
-from trees.config import FABRICS, PrimitivePolicyConfig, TreeConfig, UnfoldConfig
-from trees.registry import UnknownTree, default_fabric, factory, known_trees
+from trees.config import FABRICS, PrimitivePolicyConfig, TreeConfig
+from trees.registry import UnknownTree, default_fabric, known_trees
 
 INITS = ("crumpled", "mild", "tucked_sleeve", "flat")
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 class UsageError(ConfigError):

@@ -1,0 +1,5 @@
+"""Process exit codes of ``python -m executive.run``."""
+EXIT_OK = 0  # the tree succeeded
+EXIT_FAILED = 1  # the tree failed, or a deliberate error stopped the episode (the summary says why)
+EXIT_USAGE = 2  # unknown tree, bad option value, missing weights
+EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT)
