@@ -8,7 +8,8 @@ skill refused before moving (unreachable, clearance) is logged but not counted.
 A *failure* is an executed attempt whose skill failed, or an attempt that could not start (no
 grasp candidate left, fold keypoints missing); three in a row end the episode. In the unfold loop
 every failed attempt falls back to the next-best candidate of the same choice; a refused plan only
-counts as a failure when it was the choice's last candidate (the whole choice was unreachable).
+counts as a failure when it was the choice's last candidate (the whole choice was unreachable), and
+is remembered until the robot next moves, because the unchanged scene would refuse it again.
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ import py_trees
 from py_trees.common import Access, Status
 
 from trees.keys import (ACTION_LOG_KEY, ACTIONS_KEY, ATTEMPT_KEY, CANDIDATE_INDEX_KEY, CANDIDATES_KEY,
-                        FAILURE_REASON_KEY, FAILURES_IN_ROW_KEY, FALLBACK_KEY,
+                        FAILURE_REASON_KEY, FAILURES_IN_ROW_KEY, FALLBACK_KEY, REFUSED_KEY,
                         FOLDED_KEY, OBS_COUNT_KEY, OBS_COVERAGE_KEY, SKILL_RESULT_KEY)
 
 
@@ -60,7 +61,7 @@ class InitEpisode(py_trees.behaviour.Behaviour):
         super().__init__(name=name)
         self.bb = self.attach_blackboard_client(name=name)
         for key in (ACTIONS_KEY, FAILURES_IN_ROW_KEY, FAILURE_REASON_KEY, ACTION_LOG_KEY, FOLDED_KEY,
-                    ATTEMPT_KEY, SKILL_RESULT_KEY, FALLBACK_KEY):
+                    ATTEMPT_KEY, SKILL_RESULT_KEY, FALLBACK_KEY, REFUSED_KEY):
             self.bb.register_key(key, access=Access.WRITE)
 
     def update(self) -> Status:
@@ -70,6 +71,7 @@ class InitEpisode(py_trees.behaviour.Behaviour):
         self.bb.set(ACTION_LOG_KEY, ())
         self.bb.set(FOLDED_KEY, False)
         self.bb.set(FALLBACK_KEY, False)
+        self.bb.set(REFUSED_KEY, ())
         self.bb.set(ATTEMPT_KEY, None)
         self.bb.set(SKILL_RESULT_KEY, None)
         return Status.SUCCESS
@@ -138,7 +140,8 @@ class RecordAttempt(py_trees.decorators.Decorator):
         for key in (ATTEMPT_KEY, SKILL_RESULT_KEY, OBS_COVERAGE_KEY, OBS_COUNT_KEY, CANDIDATES_KEY,
                     CANDIDATE_INDEX_KEY):
             self.bb.register_key(key, access=Access.READ)
-        for key in (ACTIONS_KEY, FAILURES_IN_ROW_KEY, FAILURE_REASON_KEY, ACTION_LOG_KEY, FALLBACK_KEY):
+        for key in (ACTIONS_KEY, FAILURES_IN_ROW_KEY, FAILURE_REASON_KEY, ACTION_LOG_KEY, FALLBACK_KEY,
+                    REFUSED_KEY):
             self.bb.register_key(key, access=Access.WRITE)
 
     def setup(self, **kwargs) -> None:
@@ -161,6 +164,9 @@ class RecordAttempt(py_trees.decorators.Decorator):
             executed = float(result.duration_s) > 0.0
             if executed:
                 self.bb.set(ACTIONS_KEY, _get(self.bb, ACTIONS_KEY, 0) + 1)
+            if self.candidate_fallback:
+                refused = () if executed else _get(self.bb, REFUSED_KEY, ()) + ((attempt.primitive, attempt.params),)
+                self.bb.set(REFUSED_KEY, refused)
             log = _get(self.bb, ACTION_LOG_KEY, ())
             reason = "" if success else (result.reason or f"{attempt.primitive} failed")
             record = ActionRecord(index=len(log) + 1, executed=executed, phase=attempt.phase, primitive=attempt.primitive,

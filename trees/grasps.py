@@ -12,7 +12,8 @@ from perception.grasping.base import GraspAction, GraspPolicy
 from skills.params import LineGraspParams, PickPlaceParams
 from trees.episode import AttemptSpec
 from trees.keys import (ATTEMPT_KEY, CANDIDATE_INDEX_KEY, CANDIDATES_KEY, FAILURE_REASON_KEY, FALLBACK_KEY,
-                        OBS_FRAME_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY, PARAMS_KEYS, PRIMITIVE_KEY)
+                        OBS_FRAME_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY, PARAMS_KEYS, PRIMITIVE_KEY, REFUSED_KEY,
+                        SKIPPED_KEY)
 
 
 class GraspConversionError(FabricFoldError, ValueError):
@@ -33,6 +34,13 @@ def to_skill_params(action: GraspAction):
     return PickPlaceParams(pick_px=center, place_px=place, wrist_rad=float(action.wrist_rad))
 
 
+def _params_or_none(action: GraspAction):
+    try:
+        return to_skill_params(action)
+    except FabricFoldError:
+        return None
+
+
 class ChooseGrasps(py_trees.behaviour.Behaviour):
     """Writes the policy's candidates for the chosen primitive (possibly none) and resets the
     candidate pointer; UseCandidate reports an empty list as a failed attempt."""
@@ -42,9 +50,9 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         self.policy = policy
         self.k = k
         self.bb = self.attach_blackboard_client(name=name)
-        for key in (OBS_FRAME_KEY, OBS_MASK_KEY, OBS_KEYPOINTS_KEY, PRIMITIVE_KEY):
+        for key in (OBS_FRAME_KEY, OBS_MASK_KEY, OBS_KEYPOINTS_KEY, PRIMITIVE_KEY, REFUSED_KEY):
             self.bb.register_key(key, access=Access.READ)
-        for key in (CANDIDATES_KEY, CANDIDATE_INDEX_KEY, FAILURE_REASON_KEY):
+        for key in (CANDIDATES_KEY, CANDIDATE_INDEX_KEY, FAILURE_REASON_KEY, SKIPPED_KEY):
             self.bb.register_key(key, access=Access.WRITE)
 
     def update(self) -> Status:
@@ -59,9 +67,13 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         if wrong:
             raise FabricFoldError(f"grasp policy {getattr(self.policy, 'name', self.policy)!r} returned "
                                   f"{wrong} candidates when asked for {primitive!r}")
-        self.bb.set(CANDIDATES_KEY, tuple(found[: self.k]))
+        refused = {params for p, params in (self.bb.get(REFUSED_KEY) if self.bb.exists(REFUSED_KEY) else ())
+                   if p == primitive}
+        fresh = [a for a in found[: self.k] if _params_or_none(a) not in refused]
+        self.bb.set(CANDIDATES_KEY, tuple(fresh))
         self.bb.set(CANDIDATE_INDEX_KEY, 0)
-        self.feedback_message = f"{len(found)} {primitive} candidates"
+        self.bb.set(SKIPPED_KEY, min(len(found), self.k) - len(fresh))
+        self.feedback_message = f"{len(fresh)} {primitive} candidates ({len(found) - len(fresh)} already refused)"
         return Status.SUCCESS
 
 
@@ -91,7 +103,7 @@ class UseCandidate(py_trees.behaviour.Behaviour):
     def __init__(self, name: str):
         super().__init__(name=name)
         self.bb = self.attach_blackboard_client(name=name)
-        for key in (CANDIDATES_KEY, PRIMITIVE_KEY):
+        for key in (CANDIDATES_KEY, PRIMITIVE_KEY, SKIPPED_KEY):
             self.bb.register_key(key, access=Access.READ)
         for key in (CANDIDATE_INDEX_KEY, ATTEMPT_KEY, FAILURE_REASON_KEY, *PARAMS_KEYS.values()):
             self.bb.register_key(key, access=Access.WRITE)
@@ -101,7 +113,10 @@ class UseCandidate(py_trees.behaviour.Behaviour):
         index = self.bb.get(CANDIDATE_INDEX_KEY)
         primitive = self.bb.get(PRIMITIVE_KEY).primitive
         if index >= len(candidates):
-            reason = f"no valid {primitive} grasp candidate" + (f" left after {index} tried" if index else "")
+            skipped = self.bb.get(SKIPPED_KEY) if self.bb.exists(SKIPPED_KEY) else 0
+            reason = f"no valid {primitive} grasp candidate" + (
+                f" left after {index} tried" if index else
+                f" ({skipped} proposed, all refused earlier in this scene)" if skipped else "")
             self.bb.set(FAILURE_REASON_KEY, reason)
             self.feedback_message = reason
             return Status.FAILURE

@@ -104,27 +104,49 @@ def test_refused_plans_are_logged_but_not_counted_as_actions():
     assert BB.get(ACTIONS_KEY) == len(log) - 2
 
 
-def test_a_choice_whose_candidates_are_all_refused_counts_as_one_failure():
+def test_a_refusal_with_candidates_left_is_not_a_failure_in_a_row():
     world = FakeWorld(coverage=0.3)
-    world.script("fling", *["refused: clearance"] * 5, "no cloth grasped: x", "refused: y")
+    world.script("fling", "no cloth grasped: x", "refused: y", "no cloth grasped: z", True)
+    root = build(world)
+    run_tree(root, world)
+    # Executed failure (1), refusal with candidates left (still 1), executed failure (2), success.
+    assert root.status == Status.SUCCESS
+    log = BB.get(ACTION_LOG_KEY)
+    assert [r.success for r in log[:4]] == [False, False, False, True]
+    assert [r.params.center_px[0] for r in log[:4]] == [10.0, 11.0, 12.0, 13.0]
+
+
+def test_refused_candidates_are_not_proposed_again_until_the_cloth_moves():
+    world = FakeWorld(coverage=0.3)
+    world.script("fling", *["refused: clearance"] * 5)
+    root = build(world)
+    run_tree(root, world)
+    # All five refused (1 failure); the next two draws find nothing new (2, 3): episode over.
+    assert root.status == Status.FAILURE
+    assert len(world.calls) == 5
+    assert "all refused earlier in this scene" in BB.get(FAILURE_REASON_KEY)
+
+
+def test_refused_memory_is_cleared_by_an_executed_action():
+    world = FakeWorld(coverage=0.3)
+    world.script("fling", "refused: a", True, "refused: b")
     root = build(world)
     run_tree(root, world)
     assert root.status == Status.SUCCESS
-    log = BB.get(ACTION_LOG_KEY)
-    assert [r.params.center_px[0] for r in log[:5]] == [10.0, 11.0, 12.0, 13.0, 14.0]
-    # 5 refusals (1 failure), an executed failure (2), then a refusal with candidates left (still 2),
-    # then a success: the episode goes on.
-    assert [r.success for r in log[:8]] == [False] * 7 + [True]
+    centres = [p.center_px[0] for _, _, p in world.calls[:4]]
+    # After the executed fling the first candidate (refused before) is proposed again.
+    assert centres == [10.0, 11.0, 10.0, 11.0]
 
 
-def test_refusals_end_the_episode_when_every_choice_is_refused_three_times():
+def test_a_choice_with_its_only_candidate_refused_is_a_failure():
     world = FakeWorld(coverage=0.3)
-    world.script("fling", "refused: a", "refused: b", "refused: c")
+    world.script("fling", "refused: a")
     root = build(world, FakeGraspPolicy(n=1))
     run_tree(root, world)
+    # Refused (1); the scene is unchanged, so the next draws find nothing new (2, 3).
     assert root.status == Status.FAILURE
     assert BB.get(ACTIONS_KEY) == 0
-    assert len(world.calls) == 3
+    assert len(world.calls) == 1
     assert BB.get(FAILURE_REASON_KEY).startswith("3 failed attempts in a row")
 
 
