@@ -19,6 +19,9 @@ from trees.registry import factory
 
 
 def _build_tree(options, perception, leaves_fn, config):
+    # The blackboard is process-global: an episode starts from an empty one (before its clients
+    # are created), so that a second episode in the same process sees no stale observation.
+    py_trees.blackboard.Blackboard.clear()
     leaves = leaves_fn() if leaves_fn is not None else None
     return factory(options.tree)(fabric=options.fabric, config=config, leaves=leaves, perception=perception)
 

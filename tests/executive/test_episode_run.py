@@ -89,3 +89,13 @@ def test_refused_first_attempt_keeps_initial_coverage_and_pairs_observations(tmp
     assert summary["refused_attempts"] == 1 and summary["attempts"] == summary["actions"] + 1
     assert lines[1].startswith("refused  1") and "coverage 0.300 -> 0.300" in lines[1]
     assert lines[2].startswith("action  2") and "coverage 0.300 -> 0.550" in lines[2]
+
+
+def test_two_episodes_in_one_process_do_not_share_blackboard_state(tmp_path):
+    for i in range(2):
+        world = FakeWorld(coverage=0.3)
+        out = tmp_path / f"run{i}"
+        assert main(["--tree", "unfold", "--out", str(out)], services=fake_services(world)) == 0
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["coverage_initial"] == pytest.approx(0.3)
+        assert summary["action_log"][0]["index"] == 1
