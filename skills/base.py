@@ -19,7 +19,7 @@ from py_trees.common import Access, Status
 from kinematics.camera import RGBDFrame
 from kinematics.errors import ConfigError, FabricFoldError, TrajectoryRefused, UnreachablePose
 from skills.backend import ARMS, RobotBackend
-from skills.errors import ClearanceRefused, InvalidSkillInput, SkillFailure, UnreachableGrasp
+from skills.errors import InvalidSkillInput, SkillFailure, UnreachableGrasp
 from skills.motion import MotionPlanner
 from skills.params import OBS_FRAME_KEY, OBS_MASK_KEY, SKILL_RESULT_KEY, SkillResult
 from skills.phases import Move, PhaseRunner
@@ -155,7 +155,9 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
         except UnreachablePose as e:
             self._failure = UnreachableGrasp(str(e)).reason
         except TrajectoryRefused as e:
-            self._failure = ClearanceRefused(str(e)).reason
+            # The planner's own refusals (joint limits, a tool line leaving the workspace) mean the
+            # motion cannot be done; clearance refusals arrive as ClearanceRefused above.
+            self._failure = UnreachableGrasp(f"trajectory refused: {e}").reason
         except FabricFoldError as e:
             self._failure = InvalidSkillInput(str(e)).reason
         return False

@@ -44,25 +44,29 @@ class FlingConfig:
     """
 
     grasp: GraspMotionConfig = field(default_factory=GraspMotionConfig)
-    lift_height_m: float = 0.30
-    min_width_m: float = 0.20  # arm-arm clearance near the centre with the wrist constraint
+    pickup_height_m: float = 0.15  # straight up from the grasps before moving to the fling line
+    lift_height_m: float = 0.45  # stretch height: the cloth should hang mostly free of the table
+    min_width_m: float = 0.30  # tilted inward, closer grippers collide (clearance check)
     max_width_m: float = 0.70
     stretch_step_m: float = 0.03
     taut_sag_m: float = 0.025  # top edge midpoint this close to the grippers' line = stretched
     sag_settled_m: float = 0.01  # ... or the sag changed less than this over one step
     fling_height_m: float = 0.62
-    tilt_above_m: float = 0.50
+    tilt_above_m: float = 0.40
     fling_tilt_rad: float = 0.6  # inward lean of the tool for the high part of the fling
     center_x_m: float = 0.0  # where the fling happens (world), between the arms
     start_y_m: float = -0.05
     forward_y_sign: float = 1.0  # swing toward +y (away from the front camera side is -y)
+    hang_s: float = 0.3  # let the lifted cloth stop swinging before the fling
+    swing_straight: bool = False  # straight tool lines (slow: big wrist motion) or joint-space moves
+    swing_knot_spacing_m: float = 0.05  # IK points along straight swing lines
     swing_forward_m: float = 0.30
     swing_back_m: float = 0.25
     release_height_m: float = 0.06
     front_camera: str = "front"
 
     def __post_init__(self):
-        _require_positive(self, "lift_height_m", "min_width_m", "max_width_m", "stretch_step_m",
+        _require_positive(self, "pickup_height_m", "lift_height_m", "min_width_m", "max_width_m", "stretch_step_m",
                           "taut_sag_m", "sag_settled_m", "fling_height_m", "swing_forward_m",
                           "swing_back_m", "release_height_m")
         if self.min_width_m >= self.max_width_m:

@@ -19,7 +19,8 @@ from skills.config import FlingConfig
 from skills.geometry import resolve_line_grasp
 from skills.motion import MotionPlanner
 from skills.params import LineGraspParams
-from skills.phases import CheckHolding, Hold, Replan
+from skills.phases import CheckHolding, Hold, Move, Replan
+from skills.tool_lines import tool_lines
 from skills.taut import SagConfig, SagMeasurement, measure_sag
 
 _ARMS = ("left", "right")
@@ -31,6 +32,12 @@ def _line_targets(motion: MotionPlanner, width_m: float, y_m: float, z_m: float,
     da = motion.dual_arm
     return {"left": Pose([center_x_m - width_m / 2, y_m, z_m], da.grasp_rotation("left", phi_rad)),
             "right": Pose([center_x_m + width_m / 2, y_m, z_m], da.grasp_rotation("right", phi_rad))}
+
+
+def _joint_limits(motion: MotionPlanner) -> tuple[np.ndarray, np.ndarray]:
+    """The planner's velocity and acceleration limits (14,), so fast lines obey the same limits."""
+    vel, acc, _ = motion.planner.limits.as_arrays14()
+    return np.asarray(vel, dtype=float), np.asarray(acc, dtype=float)
 
 
 def _tilt_for(z_m: float, cfg: FlingConfig) -> float:
@@ -47,21 +54,35 @@ class StretchLog:
 
 def plan_swing(motion: MotionPlanner, q_now: np.ndarray, width_m: float, q_home: np.ndarray,
                cfg: FlingConfig) -> list:
-    """From the stretched pose: lift clear, swing forward, back while lowering, release, retreat."""
+    """From the stretched pose: lift clear, swing forward, back while lowering, release, retreat.
+
+    The swing is two straight tool lines (forward at height; back and down to the release height),
+    rest-to-rest at the front where the y velocity passes through zero anyway, each as fast as the
+    joint limits allow (``skills.tool_lines``): a joint-space move would pull the grippers ~12 cm
+    together halfway down and slacken the cloth.
+    """
     fwd = cfg.forward_y_sign
     y0, h = cfg.start_y_m, cfg.fling_height_m
     tilt = _tilt_for(h, cfg)
     high = _line_targets(motion, width_m, y0, h, tilt, cfg.center_x_m)
     forward = _line_targets(motion, width_m, y0 + fwd * cfg.swing_forward_m, h, tilt, cfg.center_x_m)
-    # A via point halfway down the back swing keeps the tools near the intended arc (joint-space
-    # interpolation between the ends bows upward by ~10 cm otherwise).
-    mid_z = 0.5 * (h + cfg.release_height_m)
-    mid = _line_targets(motion, width_m, y0, mid_z, _tilt_for(mid_z, cfg), cfg.center_x_m)
     low = _line_targets(motion, width_m, y0 - fwd * cfg.swing_back_m, cfg.release_height_m, 0.0, cfg.center_x_m)
-    q_high, q_fwd, q_mid, q_low = motion.chain(q_now, [high, forward, mid, low])
+    (q_high,) = motion.chain(q_now, [high])
+    if cfg.swing_straight:
+        vel, acc = _joint_limits(motion)
+        swing = Move(tool_lines(motion, q_high, [forward, low], vel, acc, cfg.swing_knot_spacing_m), "swing")
+        motion.check_clearance(swing.trajectory)
+    else:
+        # A stop halfway down keeps the grippers apart: one joint-space move from the front to the
+        # release point pulls them ~12 cm together each and the clearance check refuses it.
+        mid_z = 0.5 * (h + cfg.release_height_m)
+        mid = _line_targets(motion, width_m, y0, mid_z, _tilt_for(mid_z, cfg), cfg.center_x_m)
+        q_fwd, q_mid, q_low = motion.chain(q_high, [forward, mid, low])
+        swing = move(motion, q_high, [q_fwd, q_mid, q_low], "swing")
+    q_low = swing.trajectory.positions_at(swing.trajectory.duration_s)
     phases = [move(motion, q_now, [q_high], "lift clear of table"),
-              Hold(0.3, until_settled=False, label="hang"),
-              move(motion, q_high, [q_fwd, q_mid, q_low], "swing")]
+              Hold(cfg.hang_s, until_settled=False, label="hang"),
+              swing]
     return phases + release_and_retreat(motion, q_low, _ARMS, q_home, cfg.grasp).phases
 
 
@@ -89,7 +110,7 @@ class StretchUntilTaut:
         sags = self.log.sags_m
         # "Stopped changing" only counts once the edge is nearly straight: a very slack edge also
         # changes little per step.
-        if len(sags) >= 2 and abs(sags[-2] - sag_m) < self.cfg.sag_settled_m and sag_m < 4 * self.cfg.taut_sag_m:
+        if len(sags) >= 2 and abs(sags[-2] - sag_m) < self.cfg.sag_settled_m and sag_m < 1.5 * self.cfg.taut_sag_m:
             return f"sag settled at {sag_m * 100:.1f} cm"
         if self.width_m >= self.cfg.max_width_m - 1e-9:
             return f"max width {self.cfg.max_width_m:.2f} m (sag {sag_m * 100:.1f} cm)"
@@ -146,8 +167,9 @@ def plan_fling(motion: MotionPlanner, inputs: SkillInputs, cfg: FlingConfig = Fl
 
     gap = float(np.linalg.norm(grasp["left"][1][:2] - grasp["right"][1][:2]))
     width0 = float(np.clip(gap, cfg.min_width_m, cfg.max_width_m))
-    lifted = {arm: Pose(p.position_m + [0, 0, cfg.lift_height_m - p.position_m[2]], p.rotation)
-              for arm, p in poses.items()}
+    # Up off the table first (a tall straight-down lift near the centre is out of reach), then
+    # over to the fling line at the stretch height.
+    lifted = {arm: Pose(p.position_m + [0, 0, cfg.pickup_height_m], p.rotation) for arm, p in poses.items()}
     stretch_start = _line_targets(motion, width0, cfg.start_y_m, cfg.lift_height_m,
                                   _tilt_for(cfg.lift_height_m, cfg), cfg.center_x_m)
     q_lift, q_stretch = motion.chain(got.q_end_rad, [lifted, stretch_start])

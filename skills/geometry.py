@@ -19,7 +19,10 @@ class GraspGeometryConfig:
     """How pixels become tool targets."""
 
     depth_window_px: int = 2  # median over a (2k+1)^2 window: depth at cloth edges is speckled
-    grasp_depth_m: float = 0.004  # put the pinch point slightly below the seen surface so pads close on cloth
+    # Pinch point this far below the seen surface; negative = above it. Aiming just above the top
+    # layer pinches that layer alone: lower, a crumpled pile is caught several layers deep and the
+    # lifted cloth hangs as a bundle (fling coverage 0.12 -> 0.12 vs 0.12 -> 0.39 measured).
+    grasp_depth_m: float = -0.008
     min_tool_height_m: float = 0.004  # never drive the pinch point into the table
     extreme_inset_px: float = 3.0  # mask extremes sit on the edge: step inward so the pads catch cloth
     line_step_px: float = 0.5
@@ -53,8 +56,8 @@ def depth_at_px(frame: RGBDFrame, pixel_px, window_px: int = 2) -> float:
 def grasp_point_m(frame: RGBDFrame, pixel_px, cfg: GraspGeometryConfig = GraspGeometryConfig()) -> np.ndarray:
     """World tool target (3,) for grasping the cloth seen at ``pixel_px``.
 
-    The pixel is deprojected with its depth; the height is lowered by ``grasp_depth_m`` and kept
-    above ``min_tool_height_m``.
+    The pixel is deprojected with its depth; the height is lowered by ``grasp_depth_m`` (raised
+    when negative) and kept above ``min_tool_height_m``.
     """
     p = _check_pixel(frame, pixel_px)
     d = depth_at_px(frame, p, cfg.depth_window_px)

@@ -9,9 +9,10 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from kinematics.errors import TrajectoryRefused, UnreachablePose
+from kinematics.errors import UnreachablePose
 from kinematics.pose import Pose
 from skills.backend import ARMS
+from skills.errors import ClearanceRefused
 
 ToolTargets = Mapping[str, Pose]  # arm -> tool pose; arms left out keep their joints
 
@@ -59,10 +60,18 @@ class MotionPlanner:
     def trajectory(self, q_start_rad: np.ndarray, waypoints: Sequence[np.ndarray]):
         """A time-optimal trajectory from ``q_start_rad`` through ``waypoints``, clearance-checked.
 
-        Raises ``TrajectoryRefused`` if the planner or the clearance check refuses it.
+        Raises ``ClearanceRefused`` if the clearance check refuses it, ``TrajectoryRefused`` if the
+        planner does (joint limits, an unreachable point on a tool line).
         """
         path = [np.asarray(q_start_rad, dtype=float)] + [np.asarray(w, dtype=float) for w in waypoints]
         traj = self.planner.plan_waypoints(path)
+        self.check_clearance(traj)
+        return traj
+
+    def cartesian(self, q_start_rad: np.ndarray, lines: Mapping[str, Sequence[Pose]], max_speed_m_s: float):
+        """Straight tool lines (a polyline per arm, k-th lines moved together), clearance-checked."""
+        traj = self.planner.plan_cartesian(np.asarray(q_start_rad, dtype=float), dict(lines), ik=self.ik,
+                                           max_speed_m_s=max_speed_m_s)
         self.check_clearance(traj)
         return traj
 
@@ -70,4 +79,5 @@ class MotionPlanner:
         report = self.clearance.check(traj)
         ok = getattr(report, "ok", report if isinstance(report, bool) else True)
         if not ok:
-            raise TrajectoryRefused(getattr(report, "reason", "") or f"clearance check refused: {report}")
+            reason = getattr(report, "reason", "") or f"refused: {report}"
+            raise ClearanceRefused(reason.removeprefix("clearance: "))

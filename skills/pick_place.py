@@ -18,6 +18,10 @@ from skills.params import PickPlaceParams
 from skills.phases import CheckHolding
 
 
+# Top-down reach at table height ends ~0.72 m from the base (gen3-and-gripper.md).
+_SURELY_OUT_OF_REACH_M = 0.85
+
+
 @dataclass(frozen=True)
 class PickPlacePlan:
     phases: list
@@ -59,16 +63,20 @@ def choose_arm(motion: MotionPlanner, pick_m: np.ndarray, places: dict[str, Pose
     place, the one whose farther point is nearer its base. Raises the closest miss if none can."""
     best, best_score, misses = None, np.inf, []
     for arm in arms:
+        base = motion.dual_arm.base_pose(arm).position_m[:2]
+        far = max(np.linalg.norm(pick_m[:2] - base), np.linalg.norm(places[arm].position_m[:2] - base))
+        if far > _SURELY_OUT_OF_REACH_M and len(arms) > 1:
+            continue  # skip a hopeless IK (20 restarts, the bulk of the planning time)
         try:
             motion.chain(q_start, [{arm: Pose(pick_m, rot[arm])}, {arm: places[arm]}])
         except UnreachablePose as e:
             misses.append(e)
             continue
-        base = motion.dual_arm.base_pose(arm).position_m[:2]
-        score = max(np.linalg.norm(pick_m[:2] - base), np.linalg.norm(places[arm].position_m[:2] - base))
-        if score < best_score:
-            best, best_score = arm, score
+        if far < best_score:
+            best, best_score = arm, far
     if best is None:
+        if not misses:  # every arm skipped: let the nearer one's IK say why
+            return choose_arm(motion, pick_m, places, rot, q_start, arms[:1])
         raise min(misses, key=lambda e: e.residual_m)
     return best
 

@@ -26,7 +26,7 @@ def test_grasp_point_deprojects_to_the_seen_cloth_point():
 
 def test_grasp_point_never_goes_below_the_minimum_tool_height():
     frame = flat_frame()
-    p = grasp_point_m(frame, (320, 240), GraspGeometryConfig(min_tool_height_m=0.006))
+    p = grasp_point_m(frame, (320, 240), GraspGeometryConfig(grasp_depth_m=0.01, min_tool_height_m=0.006))
     assert p[2] == pytest.approx(0.006)
 
 

@@ -1,0 +1,426 @@
+"""Skill-level figures in the pybullet dry-run: ``python -m benchmarks.skills [--seeds N] [--only NAME]``.
+
+Per claim of issue #4: pick & place accuracy, fling coverage (towel corners, T-shirt shoulders),
+pick & drag vs pick & place on the tucked-sleeve shirt, fold mirror error, fling tracking error,
+and the planning time of each primitive (no execution). Grasp pixels come from the simulator's
+ground truth (keypoint nodes projected into the overhead image): this measures the skills, not a
+grasp policy. The trial functions are shared with ``tests/skills/test_skills_pybullet.py``.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from kinematics.dls import DlsIK
+from kinematics.trajectory import TrajectoryPlanner
+from sim.garments import TowelSpec, TShirtSpec
+from sim.states import InitialStates
+from sim.world import PybulletWorld, WorldConfig
+from skills.params import OBS_FRAME_KEY, OBS_MASK_KEY, SKILL_RESULT_KEY, LineGraspParams
+
+
+def make_clearance(dual_arm):
+    try:
+        from kinematics.clearance import ClearanceChecker
+    except ImportError:  # the clearance module has not landed: refuse nothing, and say so
+        print("WARNING: kinematics.clearance missing; trajectories are not clearance-checked")
+
+        class _NoCheck:
+            def check(self, traj):
+                return True
+        return _NoCheck()
+    return ClearanceChecker(dual_arm)
+
+
+@dataclass
+class Rig:
+    """A world and the dependencies a skill leaf's setup takes."""
+
+    world: PybulletWorld
+    deps: dict
+
+    def close(self):
+        self.world.close()
+
+
+def make_rig(garment: str = "towel") -> Rig:
+    spec = TowelSpec() if garment == "towel" else TShirtSpec()
+    world = PybulletWorld(WorldConfig(garment=spec))
+    da = world.dual_arm
+    # Kinova's "home" puts both tools 5 cm apart over the table centre; "retract" is clear of the
+    # cloth and of the overhead camera's view, so skills start (and end) there.
+    world.set_joint_positions_rad(da.q_retract_rad)
+    ik = DlsIK(da)
+    deps = dict(backend=world, ik=ik, planner=TrajectoryPlanner(da, ik=ik), dual_arm=da,
+                clearance=make_clearance(da))
+    return Rig(world, deps)
+
+
+def observe(world) -> tuple:
+    """Overhead frame and the simulator's cloth mask (segmentation: ground truth for skill tests)."""
+    frame = world.capture("overhead")
+    mask = frame.segmentation == world.cloth_body_id
+    bb = py_trees.blackboard.Blackboard
+    bb.set(OBS_FRAME_KEY, frame)
+    bb.set(OBS_MASK_KEY, mask)
+    return frame, mask
+
+
+def run_leaf(leaf, rig: Rig, max_sim_s: float = 60.0):
+    """Tick ``leaf`` until it leaves RUNNING; returns (status, SkillResult, wall seconds)."""
+    leaf.setup(**rig.deps)
+    t0, w0 = rig.world.time_s(), time.perf_counter()
+    while True:
+        leaf.tick_once()
+        if leaf.status != Status.RUNNING:
+            break
+        if rig.world.time_s() - t0 > max_sim_s:
+            leaf.stop(Status.INVALID)
+            raise RuntimeError(f"{leaf.name} still running after {max_sim_s} s simulated")
+    return leaf.status, py_trees.blackboard.Blackboard.get(SKILL_RESULT_KEY), time.perf_counter() - w0
+
+
+def pixel_of(world, point_m) -> tuple[float, float]:
+    return tuple(float(v) for v in world.camera("overhead").project(np.asarray(point_m)[None])[0])
+
+
+def line_params(world, a_m, b_m) -> LineGraspParams:
+    pa, pb = np.array(pixel_of(world, a_m)), np.array(pixel_of(world, b_m))
+    d = pb - pa
+    return LineGraspParams(tuple((pa + pb) / 2), float(np.arctan2(d[1], d[0])), float(np.linalg.norm(d)))
+
+
+def adjacent_corner_pair(world) -> tuple[str, str]:
+    """The adjacent towel corners that are best to grasp: both uncovered if possible (a corner
+    under another layer cannot be pinched from above), then the pair farthest apart."""
+    kp = world.keypoint_positions_m()
+    cam, frame = world.camera("overhead"), world.capture("overhead")
+    names = ("corner1", "corner2", "corner3", "corner4")
+
+    def visible(n):
+        u, v = np.rint(cam.project(kp[n][None])[0]).astype(int)
+        if not (0 <= u < cam.width_px and 0 <= v < cam.height_px):
+            return False
+        return abs(frame.depth_m[v, u] - cam.depth_of(kp[n][None])[0]) < 0.01
+    pairs = [(names[i], names[(i + 1) % 4]) for i in range(4)]
+    return max(pairs, key=lambda p: (visible(p[0]) + visible(p[1]), np.linalg.norm(kp[p[0]] - kp[p[1]])))
+
+
+@dataclass(frozen=True)
+class FlingTrial:
+    seed: int
+    coverage_before: float
+    coverage_after: float
+    status: str
+    reason: str
+    max_tracking_error_m: float
+    stretch_width_m: float
+    stretch_reason: str
+    wall_s: float
+
+
+def fling_trial(garment: str, seed: int, rig: Rig | None = None) -> FlingTrial:
+    from skills.fling import Fling
+    rig = rig or make_rig(garment)
+    try:
+        st = InitialStates().apply(rig.world, "crumpled", seed)
+        kp = rig.world.keypoint_positions_m()
+        if garment == "towel":
+            a, b = adjacent_corner_pair(rig.world)
+        else:
+            a, b = "left_shoulder", "right_shoulder"
+        observe(rig.world)
+        py_trees.blackboard.Blackboard.set("/params/fling", line_params(rig.world, kp[a], kp[b]))
+        leaf = Fling("fling", "/params/fling")
+        status, res, wall = run_leaf(leaf, rig)
+        log = leaf.stretch_log
+        return FlingTrial(seed, st.coverage, rig.world.mesh_coverage(), status.name, res.reason,
+                          leaf.max_tracking_error_m, log.widths_m[-1] if log.widths_m else float("nan"),
+                          log.stop_reason, wall)
+    finally:
+        rig.close()
+
+
+def _visible(world, frame, point_m, tol_m: float = 0.01) -> bool:
+    cam = world.camera("overhead")
+    u, v = np.rint(cam.project(np.asarray(point_m)[None])[0]).astype(int)
+    if not (0 <= u < cam.width_px and 0 <= v < cam.height_px):
+        return False
+    return abs(frame.depth_m[v, u] - cam.depth_of(np.asarray(point_m)[None])[0]) < tol_m
+
+
+@dataclass(frozen=True)
+class PickPlaceTrial:
+    seed: int
+    status: str
+    reason: str
+    error_m: float  # horizontal distance of the picked node from the place point after settling
+
+
+def pick_place_trial(seed: int, rig: Rig | None = None) -> PickPlaceTrial:
+    """Flat towel: pick a random corner, place it 8-15 cm away in a random direction."""
+    from skills.params import PickPlaceParams
+    from skills.pick_place import PickPlace
+    rig = rig or make_rig("towel")
+    try:
+        w = rig.world
+        InitialStates().apply(w, "flat", seed)
+        rng = np.random.default_rng(seed)
+        name = f"corner{int(rng.integers(1, 5))}"
+        node = w.garment.keypoints[name]
+        start = w.cloth_nodes_m()[node]
+        ang, dist = rng.uniform(0, 2 * np.pi), rng.uniform(0.08, 0.15)
+        target = start + np.array([dist * np.cos(ang), dist * np.sin(ang), 0.0])
+        target[2] = 0.0
+        observe(w)
+        py_trees.blackboard.Blackboard.set("/params/pp", PickPlaceParams(pixel_of(w, start), pixel_of(w, target)))
+        status, res, _ = run_leaf(PickPlace("pick_place", "/params/pp"), rig)
+        err = float(np.linalg.norm(w.cloth_nodes_m()[node][:2] - target[:2]))
+        return PickPlaceTrial(seed, status.name, res.reason, err)
+    finally:
+        rig.close()
+
+
+@dataclass(frozen=True)
+class FoldTrial:
+    seed: int
+    status: str
+    reason: str
+    mean_error_m: float
+    p90_error_m: float
+    max_error_m: float
+
+
+def mirror_partners(flat_nodes_m: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """Node pairs mirrored across the mesh's own midline (coordinate ``axis`` negated), moving half first."""
+    local = flat_nodes_m - flat_nodes_m.mean(axis=0)
+    moving = np.flatnonzero(local[:, axis] < -1e-6)
+    mirrored = local[moving].copy()
+    mirrored[:, axis] *= -1
+    d = np.linalg.norm(local[None, :, :2] - mirrored[:, None, :2], axis=2)
+    return moving, np.argmin(d, axis=1)
+
+
+def fold_trial(seed: int, rig: Rig | None = None) -> FoldTrial:
+    """Flat towel folded along its midline (the -y half onto the +y half): distances between each
+    vertex of the folded half and its mirror partner."""
+    from skills.fold import Fold
+    from skills.params import FoldParams
+    rig = rig or make_rig("towel")
+    try:
+        w = rig.world
+        InitialStates().apply(w, "flat", seed)
+        nodes = w.cloth_nodes_m()
+        moving, partner = mirror_partners(w.garment.vertices_m, axis=1)
+        kp = w.garment.keypoints
+        corners = sorted(("corner1", "corner2", "corner3", "corner4"), key=lambda n: w.garment.vertices_m[kp[n], 1])
+        picks = [nodes[kp[n]] for n in corners[:2]]  # the -y edge's corners
+        # Each place is the pick's mirror partner's current position (the flat towel may be turned).
+        flat = w.garment.vertices_m
+        places = []
+        for n in corners[:2]:
+            m = flat[kp[n]].copy()
+            m[1] *= -1
+            places.append(nodes[int(np.argmin(np.linalg.norm(flat[:, :2] - m[:2], axis=1)))])
+        observe(w)
+        py_trees.blackboard.Blackboard.set("/params/fold", FoldParams(
+            tuple(pixel_of(w, p) for p in picks), tuple(pixel_of(w, p) for p in places)))
+        status, res, _ = run_leaf(Fold("fold", "/params/fold"), rig)
+        after = w.cloth_nodes_m()
+        err = np.linalg.norm(after[moving, :2] - after[partner, :2], axis=1)
+        return FoldTrial(seed, status.name, res.reason, float(err.mean()), float(np.percentile(err, 90)),
+                         float(err.max()))
+    finally:
+        rig.close()
+
+
+@dataclass(frozen=True)
+class DragTrial:
+    seed: int
+    coverage_before: float
+    coverage_drag: float
+    coverage_place: float
+    drag_status: str
+    place_status: str
+
+
+def _tucked_grasp(world, frame, mask):
+    """Holder pixel at the mask centre; dragger at the outermost visible node of a tucked sleeve."""
+    from skills.geometry import mask_centroid_px
+    g = world.garment
+    nodes = world.cloth_nodes_m()
+    flat = g.vertices_m
+    half_body = g.spec.body_width_m / 2
+    kp = g.keypoints
+    sides = [s for s in ("left", "right") if not _visible(world, frame, nodes[kp[f"{s}_sleeve"]])]
+    side = sides[0] if sides else "left"
+    cuff = flat[kp[f"{side}_sleeve"]]
+    sleeve = np.flatnonzero(np.sign(flat[:, 0]) == np.sign(cuff[0])) if cuff[0] != 0 else np.arange(len(flat))
+    sleeve = sleeve[np.abs(flat[sleeve, 0]) > half_body + 0.01]
+    seen = [i for i in sleeve if _visible(world, frame, nodes[i])]
+    pool = seen if seen else list(sleeve)
+    drag_node = min(pool, key=lambda i: np.linalg.norm(flat[i] - cuff))
+    centre_px = mask_centroid_px(mask)
+    return tuple(float(v) for v in centre_px), pixel_of(world, nodes[drag_node]), drag_node
+
+
+def drag_trial(seed: int, distance_m: float = 0.2) -> DragTrial:
+    """Tucked-sleeve T-shirt: pick & drag (hold centre, drag the sleeve) vs a pick & place of the
+    same point to where the drag would take it, each from the same start state."""
+    from skills.config import PickDragConfig
+    from skills.params import PickPlaceParams
+    from skills.pick_drag import PickDrag
+    from skills.pick_place import PickPlace
+    covs, statuses = [], []
+    before = float("nan")
+    for kind in ("drag", "place"):
+        rig = make_rig("tshirt")
+        try:
+            w = rig.world
+            st = InitialStates().apply(w, "tucked_sleeve", seed)
+            before = w.mesh_coverage()
+            frame, mask = observe(w)
+            centre_px, drag_px, _ = _tucked_grasp(w, frame, mask)
+            bb = py_trees.blackboard.Blackboard
+            if kind == "drag":
+                a, b = np.array(centre_px), np.array(drag_px)
+                d = b - a
+                bb.set("/params/pd", LineGraspParams(tuple((a + b) / 2), float(np.arctan2(d[1], d[0])),
+                                                     float(np.linalg.norm(d))))
+                leaf = PickDrag("pick_drag", "/params/pd", PickDragConfig(drag_distance_m=distance_m))
+            else:
+                cam = w.camera("overhead")
+                c_m = cam.pixel_ray_to_plane(np.array([centre_px]), 0.0)[0]
+                p_m = cam.pixel_ray_to_plane(np.array([drag_px]), 0.0)[0]
+                away = (p_m - c_m)[:2] / np.linalg.norm((p_m - c_m)[:2])
+                place = p_m.copy()
+                place[:2] += distance_m * away
+                bb.set("/params/pp", PickPlaceParams(drag_px, pixel_of(w, place)))
+                leaf = PickPlace("pick_place", "/params/pp")
+            status, res, _ = run_leaf(leaf, rig)
+            covs.append(w.mesh_coverage())
+            statuses.append(f"{status.name} {res.reason}".strip())
+        finally:
+            rig.close()
+    return DragTrial(seed, before, covs[0], covs[1], statuses[0], statuses[1])
+
+
+def planning_times_ms(repeats: int = 20) -> dict[str, tuple[float, float]]:
+    """Median (with clearance check, without) planning time per primitive on a crumpled towel's
+    overhead frame: pixels -> grasp points -> IK -> trajectories, no execution."""
+    from skills.base import SkillInputs
+    from skills.fling import plan_fling, plan_swing
+    from skills.fold import plan_fold
+    from skills.geometry import mask_centroid_px
+    from skills.motion import MotionPlanner
+    from skills.params import FoldParams, PickPlaceParams
+    from skills.pick_drag import plan_pick_drag
+    from skills.pick_place import plan_pick_place
+    rig = make_rig("towel")
+    try:
+        w = rig.world
+        InitialStates().apply(w, "flat", 0)
+        frame, mask = observe(w)
+        kp = w.keypoint_positions_m()
+        q0 = w.joint_positions_rad()
+        c = kp["corner1"] * 0 + w.cloth_nodes_m().mean(axis=0)
+        centre_px = tuple(float(v) for v in mask_centroid_px(mask))
+        corners = sorted(kp, key=lambda n: kp[n][1])
+        lo, hi = corners[:2], corners[2:]
+        cases = {
+            "fling": (plan_fling, line_params(w, kp[lo[0]], kp[lo[1]])),
+            "pick_place": (plan_pick_place, PickPlaceParams(pixel_of(w, kp["corner1"]),
+                                                            pixel_of(w, 0.5 * (kp["corner1"] + c)))),
+            "pick_drag": (plan_pick_drag, line_params(w, 0.9 * c + 0.1 * kp["corner1"], kp["corner3"])),
+            "fold": (plan_fold, FoldParams(tuple(pixel_of(w, kp[n]) for n in lo),
+                                           tuple(pixel_of(w, kp[n]) for n in sorted(hi, key=lambda n: kp[n][0])))),
+        }
+        del centre_px
+        out = {}
+        for checked in (True, False):
+            clearance = rig.deps["clearance"] if checked else _NoClearance()
+            motion = MotionPlanner(rig.deps["dual_arm"], rig.deps["ik"], rig.deps["planner"], clearance)
+            for name, (fn, params) in cases.items():
+                inputs = SkillInputs(params, frame, mask, q0)
+                times = []
+                for _ in range(repeats):
+                    t0 = time.perf_counter()
+                    plan = fn(motion, inputs)
+                    times.append((time.perf_counter() - t0) * 1e3)
+                out.setdefault(name, []).append(float(np.median(times)))
+                if name == "fling":
+                    q_line = plan.phases[5].trajectory.positions_at(1e9)
+                    times = []
+                    for _ in range(repeats):
+                        t0 = time.perf_counter()
+                        plan_swing(motion, q_line, plan.start_width_m, q0, _default_fling())
+                        times.append((time.perf_counter() - t0) * 1e3)
+                    out.setdefault("fling re-plan after stretch", []).append(float(np.median(times)))
+        return {k: (v[0], v[1]) for k, v in out.items()}
+    finally:
+        rig.close()
+
+
+class _NoClearance:
+    def check(self, traj):
+        return True
+
+
+def _default_fling():
+    from skills.config import FlingConfig
+    return FlingConfig()
+
+
+def _summary(name, values, fmt="{:.3f}"):
+    v = np.asarray(values, dtype=float)
+    return f"{name}: mean {fmt.format(v.mean())}, min {fmt.format(v.min())}, max {fmt.format(v.max())} (n={len(v)})"
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description="Skill-level figures in the pybullet dry-run")
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--only", default="", help="plan | pick_place | fold | fling | drag (default: all)")
+    args = ap.parse_args(argv)
+    seeds = range(args.seeds)
+    if args.only in ("", "plan"):
+        for name, (with_c, without_c) in planning_times_ms().items():
+            print(f"planning {name}: {with_c:.1f} ms median (with clearance checks), {without_c:.1f} ms without")
+    if args.only in ("", "pick_place"):
+        trials = [pick_place_trial(s) for s in seeds]
+        for t in trials:
+            print(f"pick_place seed {t.seed}: {t.status} {t.reason} error {t.error_m * 100:.2f} cm")
+        print(_summary("pick_place error (m)", [t.error_m for t in trials]),
+              f"; within 3 cm: {sum(t.error_m <= 0.03 for t in trials)}/{len(trials)}")
+    if args.only in ("", "fold"):
+        trials = [fold_trial(s) for s in seeds]
+        for t in trials:
+            print(f"fold seed {t.seed}: {t.status} {t.reason} mirror error mean {t.mean_error_m * 100:.2f} cm, "
+                  f"p90 {t.p90_error_m * 100:.2f} cm, max {t.max_error_m * 100:.2f} cm")
+        print(_summary("fold p90 mirror error (m)", [t.p90_error_m for t in trials]))
+    if args.only in ("", "fling"):
+        for garment in ("towel", "tshirt"):
+            trials = [fling_trial(garment, s) for s in seeds]
+            for t in trials:
+                print(f"fling {garment} seed {t.seed}: coverage {t.coverage_before:.3f} -> {t.coverage_after:.3f} "
+                      f"[{t.status} {t.reason}] stretch {t.stretch_width_m:.2f} m ({t.stretch_reason}) "
+                      f"track {t.max_tracking_error_m * 1000:.1f} mm, {t.wall_s:.1f} s wall")
+            print(f"fling {garment}: mean coverage {np.mean([t.coverage_before for t in trials]):.3f} -> "
+                  f"{np.mean([t.coverage_after for t in trials]):.3f} over {len(trials)} seeds; "
+                  f"max tracking error {max(t.max_tracking_error_m for t in trials) * 1000:.1f} mm")
+    if args.only in ("", "drag"):
+        trials = [drag_trial(s) for s in seeds]
+        for t in trials:
+            print(f"tucked_sleeve seed {t.seed}: coverage {t.coverage_before:.3f} -> drag {t.coverage_drag:.3f} "
+                  f"[{t.drag_status}] / pick&place {t.coverage_place:.3f} [{t.place_status}]")
+        print(f"tucked_sleeve: mean coverage {np.mean([t.coverage_before for t in trials]):.3f} -> pick&drag "
+              f"{np.mean([t.coverage_drag for t in trials]):.3f}, pick&place {np.mean([t.coverage_place for t in trials]):.3f}"
+              f" over {len(trials)} seeds; drag > place on {sum(t.coverage_drag > t.coverage_place for t in trials)}")
+
+
+if __name__ == "__main__":
+    main()

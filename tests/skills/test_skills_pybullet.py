@@ -1,0 +1,89 @@
+"""Issue #4's claims in the real pybullet dry-run, on a few seeds (the 10-seed figures come from
+``python -m benchmarks.skills``). Grasp pixels come from the simulator's ground truth."""
+import numpy as np
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from benchmarks.skills import (drag_trial, fling_trial, fold_trial, make_rig, observe, pick_place_trial,
+                               run_leaf)
+from skills.fling import Fling
+from skills.params import SKILL_RESULT_KEY, LineGraspParams
+
+pytestmark = pytest.mark.slow
+
+
+def test_pick_place_puts_the_picked_point_within_3cm_of_the_place_point():
+    trials = [pick_place_trial(seed) for seed in (0, 1)]
+    for t in trials:
+        assert t.status == "SUCCESS", t
+        assert t.error_m <= 0.03, t
+
+
+def test_fling_of_a_crumpled_towel_by_adjacent_corners_spreads_it_and_tracks_the_plan():
+    trials = [fling_trial("towel", seed) for seed in (0, 1)]
+    for t in trials:
+        assert t.status == "SUCCESS", t
+        assert t.coverage_before <= 0.3, t
+        assert t.max_tracking_error_m <= 0.01, t
+    assert np.mean([t.coverage_after for t in trials]) >= FLING_TOWEL_MIN_MEAN, trials
+
+
+def test_fold_of_a_flat_towel_along_its_midline_mirrors_the_halves():
+    for seed in (0, 1):
+        t = fold_trial(seed)
+        assert t.status == "SUCCESS", t
+        assert t.p90_error_m <= 0.03, t
+
+
+def test_pick_drag_on_a_tucked_sleeve_beats_pick_place_of_the_same_point():
+    t = drag_trial(0)
+    assert t.drag_status == "SUCCESS" and t.place_status == "SUCCESS", t
+    assert t.coverage_drag > t.coverage_before, t
+    assert t.coverage_drag > t.coverage_place, t
+
+
+def test_unreachable_pixel_fails_before_any_motion_in_pybullet():
+    rig = make_rig("towel")
+    try:
+        w = rig.world
+        observe(w)
+        q0 = w.joint_positions_rad()
+        # the image's right edge, middle row: 2 cm from the right base, inside its reach hole
+        py_trees.blackboard.Blackboard.set("/params/fling", LineGraspParams((560.0, 240.0), 0.0, 150.0))
+        status, res, _ = run_leaf(Fling("fling", "/params/fling"), rig)
+        assert status == Status.FAILURE and res.reason.startswith("unreachable"), res
+        assert np.allclose(w.joint_positions_rad(), q0, atol=1e-6) and w.time_s() == 0.0
+    finally:
+        rig.close()
+
+
+def test_terminate_mid_fling_opens_both_grippers_and_leaves_the_arms_still():
+    rig = make_rig("towel")
+    try:
+        w = rig.world
+        from sim.states import InitialStates
+        InitialStates().apply(w, "flat", 0)
+        kp = w.keypoint_positions_m()
+        from benchmarks.skills import line_params
+        observe(w)
+        py_trees.blackboard.Blackboard.set("/params/fling", line_params(w, kp["corner1"], kp["corner2"]))
+        leaf = Fling("fling", "/params/fling")
+        leaf.setup(**rig.deps)
+        for _ in range(600):
+            leaf.tick_once()
+            if w.is_holding("left") and w.is_holding("right") and w.busy:
+                break
+        for _ in range(10):  # into the lift, cloth in hand
+            leaf.tick_once()
+        assert leaf.status == Status.RUNNING and w.busy
+        leaf.stop(Status.INVALID)
+        assert not w.busy and not w.is_holding("left") and not w.is_holding("right")
+        q = w.joint_positions_rad()
+        w.hold(0.3, until_settled=False)
+        while w.step():
+            pass
+        assert np.max(np.abs(w.joint_positions_rad() - q)) < 0.01
+        assert py_trees.blackboard.Blackboard.get(SKILL_RESULT_KEY).reason.startswith("interrupted")
+    finally:
+        rig.close()
