@@ -29,7 +29,9 @@ class MaskConfig:
     # Anything higher is an arm or a held cloth, not cloth lying on the table.
     max_height_m: float = 0.35
     # World-frame (x_min, x_max, y_min, y_max) region where cloth may lie; None = whole image.
-    workspace_xy_m: tuple[float, float, float, float] | None = None
+    # The default is the 0.8 m dual-Gen3 cloth workspace plus margin, stopping short of the arm
+    # bases at x = +-0.6 m (their housings stand inside the height band and would count as cloth).
+    workspace_xy_m: tuple[float, float, float, float] | None = (-0.52, 0.52, -0.6, 0.6)
     # Table colour (RGB 0..255); None = the median colour of the image border (cloth rarely
     # reaches all four borders of the overhead view).
     table_rgb: tuple[float, float, float] | None = None

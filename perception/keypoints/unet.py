@@ -1,0 +1,177 @@
+"""The learned keypoint detector: a small UNet with one heatmap and one visibility logit per keypoint.
+
+One net serves both fabrics: its outputs are the towel's 4 and the T-shirt's 6 keypoints
+(``ALL_KEYPOINTS``); ``detect`` reads the channels of the fabric asked for. Input: the crop around
+the fabric mask (``crop.py``) as RGB + mask at ``input_px``. Heatmaps are decoded with the argmax
+refined by a soft-argmax over the window around it (sub-pixel: 1 crop pixel is 2.5-4 image pixels),
+then mapped back to the 640 x 480 image. Visibility comes from a small head on the bottleneck, so
+"keypoint not detected" is a real answer.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from kinematics.camera import RGBDFrame
+from kinematics.errors import ConfigError, MissingWeights, PerceptionError
+from perception.keypoints.base import KEYPOINT_NAMES, Keypoint, KeypointSet
+from perception.keypoints.crop import crop_for_mask, crop_input
+from perception.mask import check_mask
+
+ALL_KEYPOINTS: tuple[tuple[str, str], ...] = tuple((f, n) for f in ("towel", "tshirt") for n in KEYPOINT_NAMES[f])
+DEFAULT_WEIGHTS = Path(__file__).resolve().parent.parent / "weights" / "keypoints_unet.pt"
+TRAIN_COMMAND = "python -m perception.train_keypoints"
+
+
+def channels_of(fabric: str) -> list[int]:
+    if fabric not in KEYPOINT_NAMES:
+        raise PerceptionError(f"unknown fabric {fabric!r}; known: {tuple(KEYPOINT_NAMES)}")
+    return [i for i, (f, _) in enumerate(ALL_KEYPOINTS) if f == fabric]
+
+
+@dataclass(frozen=True)
+class UNetConfig:
+    base_channels: int = 16
+    levels: int = 4  # down/up levels (the bottleneck is input_px / 2**levels)
+    in_channels: int = 4  # RGB + mask
+    input_px: int = 128
+    margin_frac: float = 0.08  # crop margin around the mask's bounding box
+
+    def __post_init__(self):
+        if self.base_channels < 2 or not 1 <= self.levels <= 6:
+            raise ConfigError(f"need base_channels >= 2 and 1 <= levels <= 6, got {self.base_channels}, {self.levels}")
+        if self.input_px % (2 ** self.levels):
+            raise ConfigError(f"input_px={self.input_px} must be divisible by 2**levels={2 ** self.levels}")
+
+    @property
+    def n_keypoints(self) -> int:
+        return len(ALL_KEYPOINTS)
+
+
+def _block(cin: int, cout: int) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(cin, cout, 3, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True),
+                         nn.Conv2d(cout, cout, 3, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
+
+
+class KeypointUNet(nn.Module):
+    """``forward(x)`` -> (heatmap logits (B, K, S, S), visibility logits (B, K)).
+    ``features(x)`` exposes the decoder's last feature map for other heads (the grasp value net)."""
+
+    def __init__(self, config: UNetConfig | None = None):
+        super().__init__()
+        self.config = cfg = config or UNetConfig()
+        ch = [cfg.base_channels * 2 ** i for i in range(cfg.levels + 1)]
+        self.down = nn.ModuleList([_block(cfg.in_channels, ch[0])] + [_block(ch[i], ch[i + 1]) for i in range(cfg.levels)])
+        self.up = nn.ModuleList([nn.ConvTranspose2d(ch[i + 1], ch[i], 2, stride=2) for i in reversed(range(cfg.levels))])
+        self.dec = nn.ModuleList([_block(2 * ch[i], ch[i]) for i in reversed(range(cfg.levels))])
+        self.heat = nn.Conv2d(ch[0], cfg.n_keypoints, 1)
+        self.vis = nn.Sequential(nn.Linear(ch[-1], 64), nn.ReLU(inplace=True), nn.Linear(64, cfg.n_keypoints))
+
+    def _encode(self, x):
+        skips = []
+        for i, blk in enumerate(self.down):
+            x = blk(x if i == 0 else F.max_pool2d(x, 2))
+            skips.append(x)
+        return x, skips
+
+    def _decode(self, x, skips):
+        for up, dec, skip in zip(self.up, self.dec, reversed(skips[:-1])):
+            x = dec(torch.cat([up(x), skip], dim=1))
+        return x
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        bottleneck, skips = self._encode(x)
+        return self._decode(bottleneck, skips)
+
+    def forward(self, x: torch.Tensor):
+        bottleneck, skips = self._encode(x)
+        feats = self._decode(bottleneck, skips)
+        return self.heat(feats), self.vis(bottleneck.mean(dim=(2, 3)))
+
+
+def decode_heatmaps(logits: torch.Tensor | np.ndarray, window: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """(K, S, S) logits -> ((K, 2) sub-pixel (u, v) in heatmap pixels, (K,) peak softmax mass).
+
+    The argmax is refined by the probability-weighted mean over the (2*window+1)^2 neighbourhood;
+    the peak mass (probability within that window) says how concentrated the heatmap is."""
+    t = torch.as_tensor(logits, dtype=torch.float32)
+    if t.ndim != 3:
+        raise PerceptionError(f"heatmap logits must be (K, H, W), got {tuple(t.shape)}")
+    K, H, W = t.shape
+    prob = torch.softmax(t.reshape(K, -1), dim=1).reshape(K, H, W)
+    idx = prob.reshape(K, -1).argmax(dim=1)
+    py, px = (idx // W).numpy(), (idx % W).numpy()
+    p = prob.numpy()
+    uv = np.zeros((K, 2))
+    mass = np.zeros(K)
+    for k in range(K):
+        y0, y1 = max(py[k] - window, 0), min(py[k] + window + 1, H)
+        x0, x1 = max(px[k] - window, 0), min(px[k] + window + 1, W)
+        patch = p[k, y0:y1, x0:x1]
+        s = patch.sum()
+        ys, xs = np.mgrid[y0:y1, x0:x1]
+        uv[k] = [(patch * xs).sum() / s, (patch * ys).sum() / s]
+        mass[k] = s
+    return uv, mass
+
+
+def load_unet(weights_path: Path) -> KeypointUNet:
+    path = Path(weights_path)
+    if not path.is_file():
+        raise MissingWeights(f"keypoint UNet weights not found at {path}; train them with `{TRAIN_COMMAND}` "
+                             f"(after `python -m perception.make_keypoint_dataset`)")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        net = KeypointUNet(UNetConfig(**ckpt["config"]))
+        net.load_state_dict(ckpt["state_dict"])
+    except (KeyError, RuntimeError, TypeError, ValueError) as e:
+        raise PerceptionError(f"{path} is not a keypoint UNet checkpoint this code can load: {e}") from e
+    return net.eval()
+
+
+def save_unet(net: KeypointUNet, path: Path, meta: dict | None = None) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({"config": asdict(net.config), "state_dict": net.state_dict(), "meta": meta or {}}, path)
+    return path
+
+
+class UNetKeypointDetector:
+    """``KeypointDetector`` backed by ``KeypointUNet`` weights (see ``perception/weights/README.md``)."""
+
+    name = "unet_keypoints"
+
+    def __init__(self, weights_path: Path | str = DEFAULT_WEIGHTS, min_confidence: float = 0.5,
+                 bf16: bool = True, threads: int | None = None, net: KeypointUNet | None = None):
+        self.net = net.eval() if net is not None else load_unet(Path(weights_path))
+        self.config = self.net.config
+        self.min_confidence = float(min_confidence)
+        self.bf16 = bool(bf16)
+        if threads is not None:
+            torch.set_num_threads(int(threads))
+
+    @torch.no_grad()
+    def predict_crop(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(4, S, S) input -> (K, 2) crop-pixel uv, (K,) visibility probability, (K,) peak mass."""
+        t = torch.from_numpy(np.ascontiguousarray(x))[None]
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
+            heat, vis = self.net(t)
+        uv, mass = decode_heatmaps(heat[0].float())
+        return uv, torch.sigmoid(vis[0].float()).numpy(), mass
+
+    def detect(self, frame: RGBDFrame, mask: np.ndarray, fabric: str) -> KeypointSet:
+        chans = channels_of(fabric)
+        if not isinstance(frame, RGBDFrame):
+            raise PerceptionError(f"expected an RGBDFrame, got {type(frame).__name__}")
+        m = check_mask(mask, shape=frame.depth_m.shape, min_pixels=20)
+        crop = crop_for_mask(m, self.config.input_px, self.config.margin_frac)
+        uv_c, conf, _ = self.predict_crop(crop_input(frame.rgb, m, crop))
+        uv = crop.to_full(uv_c)
+        kps = tuple(Keypoint(ALL_KEYPOINTS[c][1], (float(uv[c, 0]), float(uv[c, 1])), float(conf[c]),
+                             bool(conf[c] >= self.min_confidence)) for c in chans)
+        return KeypointSet(fabric, kps)

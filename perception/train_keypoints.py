@@ -1,0 +1,265 @@
+"""Train the keypoint UNet on the rendered dataset and report held-out errors at 640 x 480.
+
+    python -m perception.train_keypoints [--data DIR] [--epochs 12] [--out perception/weights/keypoints_unet.pt]
+
+Loss (the recipe in ``cpu-nets-budget.md`` that converges on this CPU): per-keypoint spatial-softmax
+cross-entropy against a Gaussian target (sigma 2 crop pixels) for visible keypoints, plus binary
+cross-entropy on every keypoint's visibility logit; bf16 autocast for speed, evaluation in fp32.
+Augmentation keeps label semantics (no flips: they would swap left/right and the clockwise order):
+crop jitter (zoom, shift) and brightness/contrast/colour-channel jitter.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from kinematics.errors import FabricFoldError, PerceptionError
+from perception.keypoints.crop import CropTransform, crop_for_mask, crop_input
+from perception.keypoints.dataset import KeypointSample, read_coco
+from perception.keypoints.unet import (ALL_KEYPOINTS, DEFAULT_WEIGHTS, KeypointUNet, UNetConfig, channels_of,
+                                       decode_heatmaps, save_unet)
+from perception.make_keypoint_dataset import DEFAULT_OUT
+from perception.mask import FabricMasker
+from perception.progress import Progress
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    epochs: int = 12
+    batch_size: int = 16
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    sigma_px: float = 2.0  # target Gaussian, crop pixels
+    vis_weight: float = 0.5
+    bf16: bool = True
+    seed: int = 0
+    max_minutes: float | None = None  # stop early (after a whole epoch) once past this
+
+
+@dataclass
+class Prepared:
+    """Everything training needs from one sample, at crop resolution (uint8 to keep RAM small)."""
+
+    rgb: np.ndarray  # (S', S', 3) uint8, the crop at 1.25x size so jitter has context
+    mask: np.ndarray  # (S', S') uint8
+    base: CropTransform  # full image -> that enlarged crop
+    uv_px: np.ndarray  # (K_all, 2) full-image pixels (NaN where unlabelled)
+    visible: np.ndarray  # (K_all,) bool
+    active: np.ndarray  # (K_all,) bool: the channels of this sample's fabric
+    fabric: str
+
+
+_CONTEXT = 1.25
+
+
+def prepare(samples: list[KeypointSample], root: Path, cfg: UNetConfig, masker: FabricMasker,
+            label: str = "preparing") -> list[Prepared]:
+    out = []
+    bar = Progress(len(samples), label)
+    for s in samples:
+        frame = s.load_frame(root)
+        try:
+            m = masker.mask(frame)
+        except PerceptionError:
+            bar.update(1)
+            continue
+        crop = crop_for_mask(m, cfg.input_px, cfg.margin_frac)
+        big_px = int(round(cfg.input_px * _CONTEXT))
+        side = cfg.input_px / crop.scale * _CONTEXT
+        centre = np.asarray(crop.origin_px) + cfg.input_px / crop.scale / 2
+        big = CropTransform(tuple(centre - side / 2), big_px / side, big_px)
+        uv = np.full((len(ALL_KEYPOINTS), 2), np.nan)
+        vis = np.zeros(len(ALL_KEYPOINTS), bool)
+        active = np.zeros(len(ALL_KEYPOINTS), bool)
+        for c, lab in zip(channels_of(s.fabric), s.labels):
+            active[c] = True
+            if lab.visibility > 0:
+                uv[c] = lab.uv_px
+            vis[c] = lab.visibility == 2
+        out.append(Prepared(big.warp(frame.rgb), big.warp(m.astype(np.uint8) * 255), big, uv, vis, active, s.fabric))
+        bar.update(1)
+    bar.close()
+    return out
+
+
+def make_batch(items: list[Prepared], cfg: UNetConfig, rng: np.random.Generator | None):
+    """Input tensors and targets; ``rng`` None = no augmentation (evaluation)."""
+    S = cfg.input_px
+    xs, uvs, crops = [], [], []
+    for it in items:
+        # the net's crop expressed inside the enlarged stored crop
+        inner_side = it.rgb.shape[0] / _CONTEXT
+        o = (it.rgb.shape[0] - inner_side) / 2
+        inner = CropTransform((o, o), S / inner_side, S)
+        if rng is not None:
+            inner = inner.jittered(rng)
+        x = crop_input(it.rgb, it.mask > 127, inner)
+        if rng is not None:
+            x[:3] = x[:3] * rng.uniform(0.75, 1.25) + rng.uniform(-0.1, 0.1)
+            x[:3] = x[:3][rng.permutation(3)] if rng.random() < 0.5 else x[:3]
+            np.clip(x[:3], 0.0, 1.0, out=x[:3])
+        xs.append(x)
+        uvs.append(inner.to_crop(it.base.to_crop(it.uv_px)))
+        # full image -> net crop, for mapping predictions back
+        crops.append(CropTransform(tuple(np.asarray(it.base.origin_px) + np.asarray(inner.origin_px) / it.base.scale),
+                                   it.base.scale * inner.scale, S))
+    x = torch.from_numpy(np.stack(xs))
+    uv = torch.from_numpy(np.stack(uvs)).float()
+    vis = torch.from_numpy(np.stack([it.visible for it in items]))
+    active = torch.from_numpy(np.stack([it.active for it in items]))
+    return x, uv, vis, active, crops
+
+
+def keypoint_loss(heat: torch.Tensor, vis_logit: torch.Tensor, uv: torch.Tensor, vis: torch.Tensor,
+                  active: torch.Tensor, sigma_px: float, vis_weight: float) -> torch.Tensor:
+    """Spatial-softmax cross-entropy toward a normalised Gaussian at ``uv`` (visible keypoints
+    inside the crop) + visibility BCE over the sample's fabric channels."""
+    B, K, H, W = heat.shape
+    ys = torch.arange(H, dtype=torch.float32).view(1, 1, H, 1)
+    xs = torch.arange(W, dtype=torch.float32).view(1, 1, 1, W)
+    u = torch.nan_to_num(uv[..., 0], nan=-1e4).view(B, K, 1, 1)
+    v = torch.nan_to_num(uv[..., 1], nan=-1e4).view(B, K, 1, 1)
+    g = torch.exp(-((xs - u) ** 2 + (ys - v) ** 2) / (2 * sigma_px ** 2))
+    inside = (uv[..., 0] >= 0) & (uv[..., 0] <= W - 1) & (uv[..., 1] >= 0) & (uv[..., 1] <= H - 1)
+    use = vis & active & inside
+    logp = F.log_softmax(heat.float().reshape(B, K, -1), dim=2)
+    target = g.reshape(B, K, -1)
+    target = target / target.sum(dim=2, keepdim=True).clamp_min(1e-12)
+    ce = -(target * logp).sum(dim=2)
+    heat_loss = (ce * use).sum() / use.sum().clamp_min(1)
+    bce = F.binary_cross_entropy_with_logits(vis_logit.float(), vis.float(), reduction="none")
+    vis_loss = (bce * active).sum() / active.sum().clamp_min(1)
+    return heat_loss + vis_weight * vis_loss
+
+
+@torch.no_grad()
+def evaluate(net: KeypointUNet, items: list[Prepared], cfg: UNetConfig, bf16: bool = False,
+             min_confidence: float = 0.5, batch_size: int = 32) -> dict:
+    """Held-out report: pixel error at full resolution of keypoints both labelled visible and
+    detected, per keypoint; detection rate (visible keypoints detected) and false detections."""
+    net.eval()
+    errs = {f"{f}/{n}": [] for f, n in ALL_KEYPOINTS}
+    n_vis = n_det = n_hidden = n_false = 0
+    for i in range(0, len(items), batch_size):
+        chunk = items[i:i + batch_size]
+        x, _, _, _, crops = make_batch(chunk, cfg, None)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            heat, vis_logit = net(x)
+        conf = torch.sigmoid(vis_logit.float()).numpy()
+        for b, it in enumerate(chunk):
+            uv_c, _ = decode_heatmaps(heat[b].float())
+            uv = crops[b].to_full(uv_c)
+            for c in np.nonzero(it.active)[0]:
+                det = conf[b, c] >= min_confidence
+                if it.visible[c]:
+                    n_vis += 1
+                    if det:
+                        n_det += 1
+                        errs["/".join(ALL_KEYPOINTS[c])].append(float(np.linalg.norm(uv[c] - it.uv_px[c])))
+                else:
+                    n_hidden += 1
+                    n_false += int(det)
+    all_e = np.array([e for v in errs.values() for e in v])
+    return {
+        "n_images": len(items),
+        "mean_px_error": float(all_e.mean()) if len(all_e) else float("nan"),
+        "median_px_error": float(np.median(all_e)) if len(all_e) else float("nan"),
+        "within_4px": float((all_e <= 4).mean()) if len(all_e) else float("nan"),
+        "detection_rate": n_det / max(n_vis, 1),
+        "false_detection_rate": n_false / max(n_hidden, 1),
+        "n_visible": n_vis, "n_hidden": n_hidden,
+        "per_keypoint_mean_px": {k: (float(np.mean(v)) if v else None) for k, v in errs.items()},
+    }
+
+
+def train(net: KeypointUNet, train_items: list[Prepared], tcfg: TrainConfig, log=print) -> list[float]:
+    """Adam + cosine decay; returns the mean loss of each epoch."""
+    rng = np.random.default_rng(tcfg.seed)
+    torch.manual_seed(tcfg.seed)
+    opt = torch.optim.AdamW(net.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
+    steps_per_epoch = max(1, int(np.ceil(len(train_items) / tcfg.batch_size)))
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=tcfg.lr, total_steps=tcfg.epochs * steps_per_epoch,
+                                                pct_start=0.15)
+    t0 = time.perf_counter()
+    history = []
+    for epoch in range(tcfg.epochs):
+        net.train()
+        order = rng.permutation(len(train_items))
+        bar = Progress(steps_per_epoch, f"epoch {epoch + 1}/{tcfg.epochs}")
+        losses = []
+        for s in range(steps_per_epoch):
+            batch = [train_items[j] for j in order[s * tcfg.batch_size:(s + 1) * tcfg.batch_size]]
+            x, uv, vis, active, _ = make_batch(batch, net.config, rng)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=tcfg.bf16):
+                heat, vis_logit = net(x)
+            loss = keypoint_loss(heat, vis_logit, uv, vis, active, tcfg.sigma_px, tcfg.vis_weight)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            losses.append(float(loss.detach()))
+            bar.update(1, postfix=f"loss {np.mean(losses[-20:]):.3f}")
+        bar.close()
+        history.append(float(np.mean(losses)))
+        if tcfg.max_minutes is not None and (time.perf_counter() - t0) / 60 > tcfg.max_minutes:
+            log(f"stopping after epoch {epoch + 1}: past --max-minutes {tcfg.max_minutes}")
+            break
+    return history
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m perception.train_keypoints", description=__doc__.split("\n")[0])
+    ap.add_argument("--data", type=Path, default=DEFAULT_OUT, help=f"dataset directory (default {DEFAULT_OUT})")
+    ap.add_argument("--out", type=Path, default=DEFAULT_WEIGHTS)
+    ap.add_argument("--epochs", type=int, default=TrainConfig.epochs)
+    ap.add_argument("--batch-size", type=int, default=TrainConfig.batch_size)
+    ap.add_argument("--lr", type=float, default=TrainConfig.lr)
+    ap.add_argument("--base-channels", type=int, default=UNetConfig.base_channels)
+    ap.add_argument("--input-px", type=int, default=UNetConfig.input_px)
+    ap.add_argument("--no-bf16", action="store_true")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--max-minutes", type=float, default=None)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    try:
+        train_s, val_s = read_coco(args.data / "train.json"), read_coco(args.data / "val.json")
+        ucfg = UNetConfig(base_channels=args.base_channels, input_px=args.input_px)
+        tcfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, bf16=not args.no_bf16,
+                           seed=args.seed, max_minutes=args.max_minutes)
+        masker = FabricMasker()
+        train_items = prepare(train_s, args.data, ucfg, masker, "preparing train")
+        val_items = prepare(val_s, args.data, ucfg, masker, "preparing val")
+    except FabricFoldError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    print(f"{len(train_items)} train / {len(val_items)} validation images "
+          f"({len(train_s) - len(train_items) + len(val_s) - len(val_items)} dropped: empty mask)")
+    net = KeypointUNet(ucfg)
+    t0 = time.perf_counter()
+    history = train(net, train_items, tcfg)
+    minutes = (time.perf_counter() - t0) / 60
+    report = evaluate(net, val_items, ucfg, bf16=False)
+    report_bf16 = evaluate(net, val_items, ucfg, bf16=True)
+    meta = {"command": "python -m perception.train_keypoints " + " ".join(argv if argv is not None else sys.argv[1:]),
+            "train_images": len(train_items), "val_images": len(val_items), "epochs_run": len(history),
+            "train_minutes": round(minutes, 1), "loss_per_epoch": [round(h, 4) for h in history],
+            "train_config": asdict(tcfg), "val_fp32": report, "val_bf16_mean_px_error": report_bf16["mean_px_error"]}
+    save_unet(net, args.out, meta)
+    args.out.with_suffix(".json").write_text(json.dumps(meta, indent=1))
+    print(json.dumps({k: v for k, v in report.items()}, indent=1))
+    print(f"bf16 inference mean px error: {report_bf16['mean_px_error']:.2f}")
+    print(f"trained {len(history)} epochs in {minutes:.1f} min; weights -> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

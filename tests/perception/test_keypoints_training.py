@@ -1,0 +1,39 @@
+"""A tiny overfit run: the training pipeline must drive the held-out-style error down on what it saw.
+It fails if the loss, the target construction, the crop mapping or the decoding is broken."""
+import numpy as np
+import torch
+
+from perception.keypoints.dataset import KeypointSample, labels_from_points, save_frame, write_coco, read_coco
+from perception.keypoints.unet import KeypointUNet, UNetConfig
+from perception.mask import FabricMasker
+from perception.synthetic import overhead_camera, render_flat_frame, towel_outline
+from perception.train_keypoints import TrainConfig, evaluate, prepare, train
+
+
+def test_tiny_overfit_on_rendered_towels(tmp_path):
+    torch.set_num_threads(2)
+    cam = overhead_camera()
+    rng = np.random.default_rng(0)
+    samples = []
+    for i in range(6):
+        t = towel_outline(rng.uniform(0.35, 0.55), rng.uniform(0.3, 0.4)).placed(rng.uniform(0, np.pi),
+                                                                                 rng.uniform(-0.05, 0.05, 2))
+        frame = render_flat_frame(cam, [t], cloth_rgb=tuple(int(c) for c in rng.integers(120, 255, 3)))
+        rgb_f, d_f = save_frame(tmp_path, i, frame)
+        pts = {k: np.array([p[0], p[1], 0.004]) for k, p in t.keypoints_m.items()}
+        samples.append(KeypointSample(i, "towel", rgb_f, d_f, cam, labels_from_points(cam, frame.depth_m, pts, "towel")))
+    write_coco(tmp_path / "train.json", samples)
+    cfg = UNetConfig(base_channels=8, levels=2, input_px=48)
+    items = prepare(read_coco(tmp_path / "train.json"), tmp_path, cfg, FabricMasker())
+    assert len(items) == 6
+    net = KeypointUNet(cfg)
+    before = evaluate(net, items, cfg, min_confidence=0.0)
+    hist = train(net, items, TrainConfig(epochs=50, batch_size=6, lr=1e-2, bf16=True, seed=0))
+    after = evaluate(net, items, cfg)
+    # the cross-entropy floor is the target entropy, log(2 pi e sigma^2) = 4.2 for sigma = 2 px
+    assert hist[-1] < hist[0] - 2.5
+    assert before["mean_px_error"] > 40
+    # 1 crop pixel is ~7 image pixels here (48 px over a ~330 px crop)
+    assert after["detection_rate"] == 1.0
+    print(before["mean_px_error"], after["mean_px_error"])
+    assert after["mean_px_error"] < 8.0, after

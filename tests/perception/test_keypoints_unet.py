@@ -1,0 +1,79 @@
+import numpy as np
+import pytest
+import torch
+
+from kinematics.errors import MissingWeights, PerceptionError
+from perception.keypoints.crop import CropTransform, crop_for_mask, crop_input
+from perception.keypoints.unet import (ALL_KEYPOINTS, KeypointUNet, UNetConfig, UNetKeypointDetector, channels_of,
+                                       decode_heatmaps, load_unet, save_unet)
+from perception.mask import FabricMasker
+from perception.synthetic import overhead_camera, render_flat_frame, tshirt_outline
+
+
+def test_forward_shapes_and_features():
+    cfg = UNetConfig(base_channels=4, levels=3, input_px=64)
+    net = KeypointUNet(cfg).eval()
+    with torch.no_grad():
+        heat, vis = net(torch.zeros(2, 4, 64, 64))
+        feats = net.features(torch.zeros(1, 4, 64, 64))
+    assert heat.shape == (2, len(ALL_KEYPOINTS), 64, 64) and vis.shape == (2, len(ALL_KEYPOINTS))
+    assert feats.shape == (1, 4, 64, 64)
+    assert len(channels_of("towel")) == 4 and len(channels_of("tshirt")) == 6
+
+
+@pytest.mark.parametrize("u,v", [(10.0, 20.0), (33.3, 7.6), (50.75, 41.2)])
+def test_decoding_recovers_sub_pixel_peaks(u, v):
+    ys, xs = np.mgrid[0:64, 0:64]
+    logits = -((xs - u) ** 2 + (ys - v) ** 2) / (2 * 1.5 ** 2) * 3.0  # a peaked log-Gaussian
+    uv, mass = decode_heatmaps(np.stack([logits, logits * 0.0]))
+    assert np.linalg.norm(uv[0] - [u, v]) < 0.05
+    assert mass[0] > 0.9 and mass[1] < 0.05  # a flat heatmap has no concentrated peak
+
+
+def test_crop_round_trip_and_input():
+    frame = render_flat_frame(overhead_camera(), [tshirt_outline().placed(0.5)])
+    mask = FabricMasker().mask(frame)
+    crop = crop_for_mask(mask, 128, 0.08)
+    pts = np.array([[300.0, 200.0], [123.4, 321.0]])
+    assert np.allclose(crop.to_full(crop.to_crop(pts)), pts)
+    x = crop_input(frame.rgb, mask, crop)
+    assert x.shape == (4, 128, 128) and x.dtype == np.float32
+    # the mask's bounding box fills the crop up to the margin on its longer side
+    vs, us = np.nonzero(x[3] > 0.5)
+    assert max(np.ptp(us), np.ptp(vs)) == pytest.approx(128 / 1.16, abs=3)
+    # a full-image pixel and its crop pixel see the same colour
+    u, v = np.round(crop.to_crop([[320.0, 240.0]])[0]).astype(int)
+    back = np.round(crop.to_full([[u, v]])[0]).astype(int)
+    assert np.allclose(x[:3, v, u] * 255, frame.rgb[back[1], back[0]], atol=40)
+
+
+def test_jittered_crop_stays_close():
+    c = CropTransform((100.0, 50.0), 0.4, 128)
+    j = c.jittered(np.random.default_rng(0))
+    assert abs(np.log(j.scale / c.scale)) <= 0.06 + 1e-9
+    assert np.linalg.norm(j.to_full([[64, 64]]) - c.to_full([[64, 64]])) < 0.08 * 128 / 0.4
+
+
+def test_missing_weights_names_the_training_command(tmp_path):
+    with pytest.raises(MissingWeights, match="python -m perception.train_keypoints"):
+        UNetKeypointDetector(tmp_path / "nope.pt")
+
+
+def test_corrupt_weights_raise_perception_error(tmp_path):
+    bad = tmp_path / "bad.pt"
+    torch.save({"something": 1}, bad)
+    with pytest.raises(PerceptionError, match="checkpoint"):
+        load_unet(bad)
+
+
+def test_save_load_round_trip_and_detect_output(tmp_path):
+    cfg = UNetConfig(base_channels=4, levels=2, input_px=32)
+    path = save_unet(KeypointUNet(cfg), tmp_path / "w.pt")
+    det = UNetKeypointDetector(path, bf16=False)
+    frame = render_flat_frame(overhead_camera(), [tshirt_outline()])
+    ks = det.detect(frame, FabricMasker().mask(frame), "tshirt")
+    assert [k.name for k in ks.keypoints] == ["left_shoulder", "right_shoulder", "left_sleeve",
+                                              "right_sleeve", "left_waist", "right_waist"]
+    assert all(0.0 <= k.confidence <= 1.0 for k in ks.keypoints)
+    with pytest.raises(PerceptionError, match="fabric"):
+        det.detect(frame, FabricMasker().mask(frame), "sock")
