@@ -1,0 +1,231 @@
+"""Dry-run world benchmarks.
+
+    python -m benchmarks.sim                 # ms per physics step + scripted-episode real-time factor
+    python -m benchmarks.sim --levers        # same episode with each speed lever switched off
+    python -m benchmarks.sim --resolution    # coverage after the episode: default vs 2x finer mesh
+    python -m benchmarks.sim --stability [--seeds 50]   # explosions / fall-through over seeds
+
+Numbers depend on CPU load; on a shared machine say so when quoting them.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from kinematics.errors import FabricFoldError
+from sim.errors import ClothUnstable
+from sim.garments import GarmentSpec, TowelSpec, TShirtSpec
+from sim.proxy import ProxyGripper, move_together
+from sim.scripted import ScriptedArms
+from sim.states import StateGenerator, states_for
+from sim.world import PybulletWorld, WorldConfig, stability_problem
+
+# Two grasp points near the edge facing the front camera, and one point to pick & place.
+_EPISODE_POINTS = {
+    "towel": (("corner4", "corner3"), "corner2"),
+    "tshirt": (("left_waist", "right_waist"), "right_sleeve"),
+}
+
+
+def _spec(kind: str, edge_scale: float = 1.0) -> GarmentSpec:
+    base = TowelSpec() if kind == "towel" else TShirtSpec()
+    return dataclasses.replace(base, edge_m=base.edge_m * edge_scale)
+
+
+def step_cost(kind: str, n_steps: int = 240) -> dict:
+    """ms per physics step with the cloth lying on the table and hanging from two proxies."""
+    with PybulletWorld(WorldConfig(garment=_spec(kind))) as w:
+        nodes = w.cloth_nodes_m()
+        nodes[:, 2] += 0.01  # a small drop, so contacts are being resolved rather than asleep
+        w.set_cloth_state(nodes)
+        t = time.perf_counter()
+        w.step_physics(n_steps)
+        on_table = (time.perf_counter() - t) / n_steps * 1e3
+        kp = w.garment.keypoints
+        a, b = (ProxyGripper(w) for _ in range(2))
+        a.grab_node(kp[_EPISODE_POINTS[kind][0][0]])
+        b.grab_node(kp[_EPISODE_POINTS[kind][0][1]])
+        move_together(w, [(a, a.position_m + [0.05, 0, 0.6]), (b, b.position_m + [-0.05, 0, 0.6])], 1.0)
+        w.step_physics(round(1.0 / w.physics_dt_s))
+        t = time.perf_counter()
+        w.step_physics(n_steps)
+        hanging = (time.perf_counter() - t) / n_steps * 1e3
+        return {"kind": kind, "nodes": w.garment.n_nodes, "hz": w.config.physics_rate_hz,
+                "self_collision": w.config.cloth_params.self_collision,
+                "ms_on_table": on_table, "ms_hanging": hanging}
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    kind: str
+    label: str
+    nodes: int
+    sim_s: float
+    wall_s: float
+    physics_steps: int
+    coverage_after_fling: float
+    coverage_final: float
+
+    @property
+    def rtf(self) -> float:
+        return self.sim_s / self.wall_s
+
+
+def scripted_episode(config: WorldConfig, label: str = "default", early_settle: bool = True) -> EpisodeResult:
+    """Flat start; grasp two edge points, lift, fling forward and back down, release, settle;
+    pick a keypoint and place it at its flat position; settle."""
+    kind = config.garment.kind
+    (kp_left, kp_right), kp_place = _EPISODE_POINTS[kind]
+    with PybulletWorld(config) as w:
+        arms = ScriptedArms(w)
+        hold_s = 2.5
+
+        def settle():
+            w.hold(hold_s, until_settled=early_settle)
+            while w.step():
+                pass
+
+        w.settle(1.0)
+        t_wall, t_sim, steps0 = time.perf_counter(), w.time_s(), w.n_physics_steps
+        kp = w.keypoint_positions_m()
+        pl, pr = kp[kp_left], kp[kp_right]
+        arms.move({"left": pl + [0, 0, 0.08], "right": pr + [0, 0, 0.08]})
+        arms.move({"left": pl + [0, 0, 0.004], "right": pr + [0, 0, 0.004]})
+        caught = [w.close_gripper(a).caught_cloth for a in ("left", "right")]
+        if not all(caught):
+            raise FabricFoldError(f"episode grasp missed the cloth: {caught}")
+        half = 0.9 * abs(pr[0] - pl[0]) / 2
+        arms.move({"left": [-half, -0.15, 0.45], "right": [half, -0.15, 0.45]})
+        w.hold(0.3, until_settled=False)
+        while w.step():
+            pass
+        arms.move_through([{"left": [-half, 0.12, 0.42], "right": [half, 0.12, 0.42]},
+                           {"left": [-half, -0.10, 0.15], "right": [half, -0.10, 0.15]},
+                           {"left": [-half, -0.18, 0.06], "right": [half, -0.18, 0.06]}])
+        w.open_gripper("left")
+        w.open_gripper("right")
+        settle()
+        cov_fling = w.mesh_coverage()
+        node = w.garment.keypoints[kp_place]
+        pick = w.cloth_nodes_m()[node]
+        goal = w.flat_nodes_m()[node]
+        arm = "right" if goal[0] >= 0 else "left"
+        arms.move({"left": [-0.35, 0.0, 0.3], "right": [0.35, 0.0, 0.3]})
+        arms.move({arm: pick + [0, 0, 0.08]})
+        arms.move({arm: pick + [0, 0, 0.004]})
+        if w.close_gripper(arm).caught_cloth:
+            arms.move({arm: pick + [0, 0, 0.12]})
+            arms.move({arm: goal + [0, 0, 0.12]})
+            arms.move({arm: goal + [0, 0, 0.02]})
+            w.open_gripper(arm)
+            settle()
+        problem = stability_problem(w.cloth_nodes_m(), max_sink_m=0.01)
+        if problem:
+            raise ClothUnstable(f"{kind} episode ended with {problem}")
+        return EpisodeResult(kind, label, w.garment.n_nodes, w.time_s() - t_sim, time.perf_counter() - t_wall,
+                             w.n_physics_steps - steps0, cov_fling, w.mesh_coverage())
+
+
+def _print_episode(r: EpisodeResult) -> None:
+    print(f"  {r.kind:6s} {r.label:28s} nodes {r.nodes:4d}  sim {r.sim_s:5.1f} s  wall {r.wall_s:6.1f} s  "
+          f"RTF {r.rtf:5.2f}  physics steps {r.physics_steps:5d}  coverage after fling {r.coverage_after_fling:.3f}"
+          f"  final {r.coverage_final:.3f}", flush=True)
+
+
+def run_speed(kinds) -> None:
+    print("ms per physics step (cloth resting on the table after a 1 cm drop / hanging from two points):")
+    for kind in kinds:
+        c = step_cost(kind)
+        print(f"  {c['kind']:6s} {c['nodes']:4d} nodes  {c['hz']:.0f} Hz  self-collision {c['self_collision']!s:5s}"
+              f"  on table {c['ms_on_table']:6.2f} ms   hanging {c['ms_hanging']:6.2f} ms", flush=True)
+    print("scripted episode (grasp, lift, fling, settle, pick & place, settle), all levers on:")
+    for kind in kinds:
+        _print_episode(scripted_episode(WorldConfig(garment=_spec(kind))))
+
+
+def run_levers(kinds) -> None:
+    print("scripted episode with each lever switched off (same start, same script):")
+    for kind in kinds:
+        spec = _spec(kind)
+        _print_episode(scripted_episode(WorldConfig(garment=spec), "all levers on"))
+        _print_episode(scripted_episode(WorldConfig(garment=spec, skip_resting_physics=False),
+                                        "no kinematic/resting skip"))
+        _print_episode(scripted_episode(WorldConfig(garment=spec), "no early settle (fixed 2.5 s)",
+                                        early_settle=False))
+        if kind == "tshirt":
+            from sim.cloth import ClothParams
+            _print_episode(scripted_episode(WorldConfig(garment=spec, cloth=ClothParams(self_collision=False)),
+                                            "self-collision off, 240 Hz"))
+
+
+def run_resolution(kinds) -> None:
+    print("coverage after the same episode: default mesh vs 2x finer (half the edge length):")
+    for kind in kinds:
+        res = []
+        for scale, label in ((1.0, "default mesh"), (0.5, "2x finer mesh")):
+            spec = _spec(kind, scale)
+            cfg = WorldConfig(garment=spec, physics_hz=480.0 if scale < 1 else None)
+            r = scripted_episode(cfg, label)
+            _print_episode(r)
+            res.append(r)
+        print(f"  {kind}: |coverage difference| after fling {abs(res[0].coverage_after_fling - res[1].coverage_after_fling):.3f}"
+              f", final {abs(res[0].coverage_final - res[1].coverage_final):.3f}", flush=True)
+
+
+def run_stability(kinds, seeds: int) -> int:
+    print(f"stability: {seeds} seeds per garment and state (explosion = non-finite/flung nodes; "
+          "fall-through = nodes > 1 cm under the table top after settling, or > 5 cm at any step)")
+    failures = 0
+    gen = StateGenerator()
+    for kind in kinds:
+        cfg = WorldConfig(garment=_spec(kind))
+        with PybulletWorld(cfg) as w:
+            for name in states_for(kind):
+                covs, bad, t0 = [], [], time.perf_counter()
+                for seed in range(seeds):
+                    try:
+                        nodes, cov = gen.generate_fresh(w, name, seed)
+                        problem = stability_problem(nodes, max_sink_m=0.01)
+                    except ClothUnstable as e:
+                        problem, cov = str(e), float("nan")
+                    covs.append(cov)
+                    if problem:
+                        bad.append((seed, problem))
+                c = np.array(covs)
+                print(f"  {kind:6s} {name:13s} seeds {seeds:3d}  unstable {len(bad):2d}  coverage "
+                      f"min {np.nanmin(c):.3f} median {np.nanmedian(c):.3f} max {np.nanmax(c):.3f}  "
+                      f"({time.perf_counter() - t0:.0f} s wall)", flush=True)
+                for seed, problem in bad:
+                    print(f"      seed {seed}: {problem}")
+                failures += len(bad)
+    print(f"total unstable: {failures}")
+    return failures
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.sim", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--stability", action="store_true")
+    ap.add_argument("--levers", action="store_true")
+    ap.add_argument("--resolution", action="store_true")
+    ap.add_argument("--seeds", type=int, default=50)
+    ap.add_argument("--garment", choices=("towel", "tshirt", "both"), default="both")
+    a = ap.parse_args(argv)
+    kinds = ("towel", "tshirt") if a.garment == "both" else (a.garment,)
+    if a.stability:
+        return 1 if run_stability(kinds, a.seeds) else 0
+    if a.levers:
+        run_levers(kinds)
+    elif a.resolution:
+        run_resolution(kinds)
+    else:
+        run_speed(kinds)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
