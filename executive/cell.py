@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from kinematics.errors import FabricFoldError
+from kinematics.errors import ConfigError, FabricFoldError
 from trees.config import TreeConfig, tshirt_same_side_pairs
 from trees.deps import PerceptionKit
 from trees.policy import same_side_measures
@@ -25,6 +25,10 @@ class CellRequest:
     init: str
     seed: int
     gui: bool = False
+    # Where the arms wait between actions (skills return to where they started): "retract" keeps
+    # both arms outside the overhead camera's view of the cloth, "home" (the kinematics default)
+    # leaves the grippers over the workspace centre, hiding the middle of the cloth.
+    park: str = "retract"
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,7 @@ def _flat_d0(frame, mask, perception: PerceptionKit, world, tolerance: float = 0
 def build_sim_cell(request: CellRequest, perception: PerceptionKit) -> Cell:
     """The pybullet cell (imports the simulator and kinematics only when called)."""
     from kinematics.dls import DlsIK
+    from kinematics.dual_arm import HOME_Q_RAD, RETRACT_Q_RAD, DualArmConfig
     from kinematics.trajectory import TrajectoryPlanner
     from perception.coverage import CoverageEstimator
     from sim import PybulletWorld, TowelSpec, TShirtSpec, WorldConfig
@@ -87,7 +92,11 @@ def build_sim_cell(request: CellRequest, perception: PerceptionKit) -> Cell:
                               f"available yet ({e})") from e
 
     garment = TShirtSpec() if request.fabric == "tshirt" else TowelSpec()
-    world = PybulletWorld(WorldConfig(garment=garment, gui=request.gui))
+    parks = {"retract": RETRACT_Q_RAD, "home": HOME_Q_RAD}
+    if request.park not in parks:
+        raise ConfigError(f"unknown park pose {request.park!r}; known: {', '.join(parks)}")
+    arms = DualArmConfig(home_q_rad=parks[request.park])
+    world = PybulletWorld(WorldConfig(garment=garment, gui=request.gui, arms=arms))
     try:
         world.settle(1.0)
         flat = world.capture("overhead")

@@ -125,17 +125,29 @@ class TshirtFoldConfig:
             raise ConfigError("shoulder_place_fraction must be below shoulder_pick_fraction")
 
 
+TOWEL_FOLD_ORIENTATIONS = ("across_arms", "longer_side")
+
+
 @dataclass(frozen=True)
 class TowelFoldConfig:
     """Fold in half, then in half again; each fold carries one edge's two corners onto the opposite
-    edge's corners, across the longer side first."""
+    edge's corners.
+
+    ``orientation`` picks which edge: ``"across_arms"`` carries the edge whose two corners lie
+    farthest apart along the image's u axis (the axis between the two arm bases in this cell), so
+    each arm picks on its own side and moves along v, which both arms reach; ``"longer_side"``
+    halves the longer side first (the textbook fold, whose picks can land on one arm's side)."""
 
     # Fraction of the way from the picked corner to the opposite corner where it is placed; just
     # under 1 keeps the carried layer from hanging over the far edge.
     place_fraction: float = 0.95
     n_folds: int = 2
+    orientation: str = "across_arms"
 
     def __post_init__(self):
+        if self.orientation not in TOWEL_FOLD_ORIENTATIONS:
+            raise ConfigError(f"towel fold orientation must be one of {TOWEL_FOLD_ORIENTATIONS}, "
+                              f"got {self.orientation!r}")
         _fraction("place_fraction", self.place_fraction, 0.5, 1.0)
         if not isinstance(self.n_folds, int) or self.n_folds < 1:
             raise ConfigError(f"n_folds must be a positive integer, got {self.n_folds!r}")

@@ -61,20 +61,26 @@ def tshirt_shoulders_to_waist(keypoints: KeypointSet, config: TshirtFoldConfig) 
 
 
 def towel_half(keypoints: KeypointSet, config: TowelFoldConfig) -> FoldParams:
-    """Halve the longer side: the two corners of one short edge go onto the opposite edge's corners.
+    """Fold in half: the two corners of one edge go onto the opposite edge's corners (which edge:
+    ``config.orientation``).
 
     Corners are clockwise from the top-left: c1 top-left, c2 top-right, c3 bottom-right, c4
     bottom-left (perception.keypoints.base)."""
     k = _need(keypoints, ("corner1", "corner2", "corner3", "corner4"), "towel half")
     c1, c2, c3, c4 = (k[f"corner{i}"] for i in range(1, 5))
-    across_u = (np.linalg.norm(c2 - c1) + np.linalg.norm(c3 - c4)) / 2
-    across_v = (np.linalg.norm(c4 - c1) + np.linalg.norm(c3 - c2)) / 2
-    if min(across_u, across_v) < 1.0:
-        raise FoldPlanError(f"towel corners are degenerate (edges {across_u:.1f} px, {across_v:.1f} px)")
-    if across_u >= across_v:  # wider than tall: left edge onto the right edge
-        pairs = ((c1, c2), (c4, c3))
-    else:  # taller than wide: top edge onto the bottom edge
-        pairs = ((c1, c4), (c2, c3))
+    top_edge = (np.linalg.norm(c2 - c1) + np.linalg.norm(c3 - c4)) / 2
+    side_edge = (np.linalg.norm(c4 - c1) + np.linalg.norm(c3 - c2)) / 2
+    if min(top_edge, side_edge) < 1.0:
+        raise FoldPlanError(f"towel corners are degenerate (edges {top_edge:.1f} px, {side_edge:.1f} px)")
+    left_onto_right = ((c1, c2), (c4, c3))
+    top_onto_bottom = ((c1, c4), (c2, c3))
+    if config.orientation == "longer_side":
+        pairs = left_onto_right if top_edge >= side_edge else top_onto_bottom
+    else:
+        # The pair of picks farther apart along u gives each arm its own side.
+        spread_top = abs(c1[0] - c2[0])
+        spread_left = abs(c1[0] - c4[0])
+        pairs = top_onto_bottom if spread_top >= spread_left else left_onto_right
     f = config.place_fraction
     return FoldParams(picks_px=tuple(_px(a) for a, _ in pairs),
                       places_px=tuple(_px(a + f * (b - a)) for a, b in pairs))

@@ -48,15 +48,27 @@ def test_missing_keypoint_names_it():
     tshirt_sleeve(keypoint_set("tshirt", uv), "right", SHIRT)
 
 
-def test_towel_halves_the_longer_side_first():
+def test_towel_longer_side_first():
     uv = flat_towel_uv()  # 40 px wide, 20 px tall
-    p = towel_half(keypoint_set("towel", uv), TowelFoldConfig(place_fraction=1.0))
+    p = towel_half(keypoint_set("towel", uv), TowelFoldConfig(place_fraction=1.0, orientation="longer_side"))
     assert p.picks_px == ((12.0, 14.0), (12.0, 34.0))  # left edge ...
     assert p.places_px == ((52.0, 14.0), (52.0, 34.0))  # ... onto the right edge
     tall = {"corner1": (20.0, 4.0), "corner2": (40.0, 4.0), "corner3": (40.0, 44.0), "corner4": (20.0, 44.0)}
-    q = towel_half(keypoint_set("towel", tall), TowelFoldConfig(place_fraction=0.95))
+    q = towel_half(keypoint_set("towel", tall), TowelFoldConfig(place_fraction=0.95, orientation="longer_side"))
     assert q.picks_px == ((20.0, 4.0), (40.0, 4.0))  # top edge onto the bottom edge
     assert q.places_px == (pytest.approx((20.0, 42.0)), pytest.approx((40.0, 42.0)))
+
+
+def test_towel_across_arms_splits_the_picks_along_u():
+    # Wide towel: the textbook fold would pick both left corners; across_arms picks the top two.
+    p = towel_half(keypoint_set("towel", flat_towel_uv()), TowelFoldConfig(place_fraction=1.0))
+    assert p.picks_px == ((12.0, 14.0), (52.0, 14.0))
+    assert p.places_px == ((12.0, 34.0), (52.0, 34.0))
+    # Corners whose "left edge" (c1, c4) is the one spread along u: that edge is carried instead.
+    skew = {"corner1": (10.0, 20.0), "corner2": (12.0, 4.0), "corner3": (62.0, 4.0), "corner4": (60.0, 20.0)}
+    q = towel_half(keypoint_set("towel", skew), TowelFoldConfig(place_fraction=1.0))
+    assert q.picks_px == ((10.0, 20.0), (60.0, 20.0))
+    assert q.places_px == ((12.0, 4.0), (62.0, 4.0))
 
 
 def test_degenerate_towel_corners_refused():
