@@ -12,7 +12,10 @@ The denominator (the pixel count of the same cloth lying flat) comes from one of
   footprint varies across the image and the estimate is only valid near ``at_xy_m``.
 
 Coverage is not clipped to 1: cloth raised above the table looks bigger to a perspective camera,
-and hiding that would make the estimate silently wrong.
+and hiding that would make the estimate silently wrong. ``FootprintCoverageEstimator`` removes that
+bias instead: it weights every mask pixel by the horizontal area it sees at its measured depth
+(``d^2 cos(alpha) / (fx fy cos(beta))``, alpha the ray's angle to the optical axis, beta to the
+vertical), so a pile 5 cm high no longer counts ~8 % too large. It needs valid depth on the cloth.
 """
 from __future__ import annotations
 
@@ -78,3 +81,40 @@ class CoverageEstimator:
 
     def coverage(self, mask) -> float:
         return self.estimate(mask).coverage
+
+
+class FootprintCoverageEstimator:
+    """Coverage as covered table area / flat area: each mask pixel counts the horizontal area it
+    sees at its own depth, so raised cloth is not over-counted (the mesh ground truth's measure)."""
+
+    def __init__(self, flat_area_m2: float):
+        if not np.isfinite(flat_area_m2) or flat_area_m2 <= 0:
+            raise ConfigError(f"flat cloth area must be positive, got {flat_area_m2} m^2")
+        self.flat_area_m2 = float(flat_area_m2)
+        self._key = None
+        self._k = None
+
+    def _factor(self, camera: PinholeCamera) -> np.ndarray:
+        key = (camera.width_px, camera.height_px, camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px,
+               np.asarray(camera.world_from_camera, dtype=float).tobytes())
+        if key != self._key:
+            u, v = np.meshgrid(np.arange(camera.width_px) + 0.0, np.arange(camera.height_px) + 0.0)
+            rc = np.stack([(u - camera.cx_px) / camera.fx_px, (v - camera.cy_px) / camera.fy_px, np.ones_like(u)], -1)
+            norm = np.linalg.norm(rc, axis=-1)
+            cos_alpha = 1.0 / norm
+            cos_beta = np.abs((rc @ np.asarray(camera.world_from_camera, dtype=float)[:3, :3].T)[..., 2]) / norm
+            if np.any(cos_beta < 1e-3):
+                raise ConfigError("camera rays run parallel to the table: footprint coverage is undefined")
+            self._k = cos_alpha / (cos_beta * camera.fx_px * camera.fy_px)
+            self._key = key
+        return self._k
+
+    def area_m2(self, frame: RGBDFrame, mask) -> float:
+        m = check_mask(mask, shape=frame.depth_m.shape, min_pixels=0)
+        d = np.asarray(frame.depth_m, dtype=float)[m]
+        if not np.all(np.isfinite(d)) or np.any(d <= 0):
+            raise PerceptionError("footprint coverage needs valid depth on every cloth pixel")
+        return float((self._factor(frame.camera)[m] * d * d).sum())
+
+    def coverage(self, frame: RGBDFrame, mask) -> float:
+        return self.area_m2(frame, mask) / self.flat_area_m2

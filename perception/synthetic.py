@@ -97,10 +97,14 @@ def render_flat_frame(camera: PinholeCamera, outlines, height_m: float = 0.004,
     rgb = np.empty((H, W, 3), np.uint8)
     rgb[:] = np.asarray(table_rgb, np.uint8)
     for i, outline in enumerate(outlines):
-        layer = np.zeros((H, W), np.uint8)
-        pts = camera.project(np.column_stack([outline.polygon_m, np.zeros(len(outline.polygon_m))]))
-        cv2.fillPoly(layer, [np.round(pts * 16).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=4)
-        hit = layer.astype(bool)
+        # 4x supersampled fill, then "pixel centre region at least half covered": plain fillPoly
+        # also counts every pixel the edge touches and over-reports area by ~1 % for a garment.
+        ss = 4
+        layer = np.zeros((H * ss, W * ss), np.uint8)
+        z = np.full(len(outline.polygon_m), (i + 1) * height_m)
+        pts = (camera.project(np.column_stack([outline.polygon_m, z])) + 0.5) * ss - 0.5
+        cv2.fillPoly(layer, [np.round(pts * 16).astype(np.int32)], 255, lineType=cv2.LINE_8, shift=4)
+        hit = cv2.resize(layer, (W, H), interpolation=cv2.INTER_AREA) >= 128
         depth[hit] = ((i + 1) * height_m - o[2]) / ray_z[hit]
         rgb[hit] = np.asarray(cloth_rgb, np.uint8)
     if depth_noise_m > 0:

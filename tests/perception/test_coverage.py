@@ -3,7 +3,7 @@ import pytest
 
 from kinematics.errors import ConfigError, PerceptionError
 from perception.coverage import CoverageEstimator, pixel_footprint_m2
-from perception.mask import FabricMasker
+from perception.mask import FabricMasker, MaskConfig
 from perception.synthetic import overhead_camera, render_flat_frame, towel_outline, tshirt_outline
 
 
@@ -54,3 +54,35 @@ def test_bad_references_raise():
         CoverageEstimator(0.0)
     with pytest.raises(PerceptionError):
         CoverageEstimator(100.0).coverage(np.zeros(5, bool))
+
+
+def test_footprint_coverage_removes_the_height_magnification():
+    from perception.coverage import FootprintCoverageEstimator
+
+    cam = overhead_camera(height_m=1.2)
+    masker = FabricMasker()
+    towel = towel_outline(0.4, 0.3)
+    # the same towel lifted 10 cm looks (1.2 / 1.1)^2 = 19 % bigger to Eq. 1 ...
+    frame = render_flat_frame(cam, [towel], height_m=0.10)
+    m = masker.mask(frame)
+    assert CoverageEstimator.from_flat_area(towel.area_m2, cam).coverage(m) == pytest.approx(1.19, abs=0.03)
+    # ... but covers the same table area
+    assert FootprintCoverageEstimator(towel.area_m2).coverage(frame, m) == pytest.approx(1.0, abs=0.02)
+
+
+def test_footprint_coverage_of_a_tilted_camera():
+    from kinematics.camera import PinholeCamera
+    from perception.coverage import FootprintCoverageEstimator
+
+    # 20 degrees off nadir about the world x axis
+    a = np.deg2rad(20)
+    R = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]]) @ np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)],
+                                                                        [0, np.sin(a), np.cos(a)]])
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = [0.0, -1.2 * np.tan(a), 1.2]
+    cam = PinholeCamera(640, 480, 600.0, 600.0, 320.0, 240.0, T)
+    towel = towel_outline(0.4, 0.3)
+    frame = render_flat_frame(cam, [towel], height_m=0.004)
+    m = FabricMasker(MaskConfig(workspace_xy_m=None)).mask(frame)
+    assert FootprintCoverageEstimator(towel.area_m2).coverage(frame, m) == pytest.approx(1.0, abs=0.015)

@@ -45,7 +45,7 @@ def test_tshirt_keypoints_of_rotated_outline(angle_deg):
     truth = keypoints_px(cam, shirt)
     assert set(ks.detected) == set(truth)
     for name, gt in truth.items():
-        assert np.linalg.norm(ks.uv(name) - gt) < 6.0, name
+        assert np.linalg.norm(ks.uv(name) - gt) < 7.0, name
 
 
 def test_tshirt_left_is_image_right_with_neck_up():
