@@ -4,6 +4,7 @@
     python -m benchmarks.sim --levers        # same episode with each speed lever switched off
     python -m benchmarks.sim --resolution    # coverage after the episode: default vs 2x finer mesh
     python -m benchmarks.sim --stability [--seeds 50]   # explosions / fall-through over seeds
+    python -m benchmarks.sim --agreement [--states 10]  # camera-mask vs mesh coverage per garment
 
 Numbers depend on CPU load; on a shared machine say so when quoting them.
 """
@@ -21,7 +22,8 @@ from sim.errors import ClothUnstable
 from sim.garments import GarmentSpec, TowelSpec, TShirtSpec
 from sim.proxy import ProxyGripper, move_together
 from sim.scripted import ScriptedArms
-from sim.states import StateGenerator, states_for
+from sim.coverage import camera_coverage
+from sim.states import InitialStates, StateCache, StateGenerator, states_for
 from sim.world import PybulletWorld, WorldConfig, stability_problem
 
 # Two grasp points near the edge facing the front camera, and one point to pick & place.
@@ -180,7 +182,7 @@ def run_stability(kinds, seeds: int) -> int:
     print(f"stability: {seeds} seeds per garment and state (explosion = non-finite/flung nodes; "
           "fall-through = nodes > 1 cm under the table top after settling, or > 5 cm at any step)")
     failures = 0
-    gen = StateGenerator()
+    gen, cache = StateGenerator(), StateCache()
     for kind in kinds:
         cfg = WorldConfig(garment=_spec(kind))
         with PybulletWorld(cfg) as w:
@@ -190,6 +192,8 @@ def run_stability(kinds, seeds: int) -> int:
                     try:
                         nodes, cov = gen.generate_fresh(w, name, seed)
                         problem = stability_problem(nodes, max_sink_m=0.01)
+                        if not problem:
+                            cache.save(w, name, seed, nodes, cov)  # evaluations reuse these
                     except ClothUnstable as e:
                         problem, cov = str(e), float("nan")
                     covs.append(cov)
@@ -206,18 +210,46 @@ def run_stability(kinds, seeds: int) -> int:
     return failures
 
 
+def run_agreement(kinds, n_states: int) -> float:
+    """Camera-mask coverage (depth above the table) against mesh coverage on cached states."""
+    print(f"observed (overhead depth above table) vs mesh coverage, {n_states} states per garment:")
+    worst = 0.0
+    states = InitialStates()
+    for kind in kinds:
+        with PybulletWorld(WorldConfig(garment=_spec(kind))) as w:
+            q = w.dual_arm.q_home_rad.copy()
+            q[0] += np.pi  # shoulders turned away: the camera sees only cloth and table
+            q[7] += np.pi
+            w.set_joint_positions_rad(q)
+            names = states_for(kind)
+            for i in range(n_states):
+                name, seed = names[i % len(names)], i // len(names)
+                st = states.apply(w, name, seed)
+                mesh = w.mesh_coverage()
+                seen = camera_coverage(w.capture("overhead"), w.garment.flat_area_m2, region_half_extent_m=0.52)
+                worst = max(worst, abs(seen - mesh))
+                print(f"  {kind:6s} {name:13s} seed {seed:2d}  mesh {mesh:.3f}  camera {seen:.3f}  "
+                      f"diff {seen - mesh:+.3f}{'  (cached)' if st.from_cache else ''}", flush=True)
+    print(f"max |camera - mesh| = {worst:.3f}")
+    return worst
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.sim", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--stability", action="store_true")
     ap.add_argument("--levers", action="store_true")
     ap.add_argument("--resolution", action="store_true")
+    ap.add_argument("--agreement", action="store_true", help="camera vs mesh coverage on --states states")
+    ap.add_argument("--states", type=int, default=10)
     ap.add_argument("--seeds", type=int, default=50)
     ap.add_argument("--garment", choices=("towel", "tshirt", "both"), default="both")
     a = ap.parse_args(argv)
     kinds = ("towel", "tshirt") if a.garment == "both" else (a.garment,)
     if a.stability:
         return 1 if run_stability(kinds, a.seeds) else 0
+    if a.agreement:
+        return 1 if run_agreement(kinds, a.states) > 0.03 else 0
     if a.levers:
         run_levers(kinds)
     elif a.resolution:

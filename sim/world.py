@@ -273,15 +273,18 @@ class PybulletWorld:
         if len(inside) < self.config.min_grasp_nodes:
             near = np.argsort(dist)[: self.config.min_grasp_nodes]
             inside = near[dist[near] <= 2 * r]
-        held = set().union(*(self._held_nodes(a) for a in ARMS))
-        inside = [int(i) for i in inside if int(i) not in held]
+        # A node already anchored to the other gripper stays there (one anchor per node).
+        other = set().union(*(self._held_nodes(a) for a in ARMS if a != arm))
+        inside = [int(i) for i in inside if int(i) not in other]
+        if not inside:
+            return GraspResult(arm, False, 0)
         body, link = self.arms.body[arm], self.arms.link_index(arm, FINGER_LINK)
         self._anchors[arm] = [p.createSoftBodyAnchor(self.cloth.body_id, i, body, link, physicsClientId=self.client)
                               for i in inside]
         self._anchor_nodes[arm] = inside
         self._settled = False
         self._slow_periods = 0
-        return GraspResult(arm, bool(inside), len(inside))
+        return GraspResult(arm, True, len(inside))
 
     def _held_nodes(self, arm: str) -> set[int]:
         return set(self._anchor_nodes[arm])
