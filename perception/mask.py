@@ -59,13 +59,16 @@ class HeightMapper:
     """World-frame height above the table of what each pixel sees, from camera-z depth.
 
     A pixel's world point is ``o + d * R @ [(u-cx)/fx, (v-cy)/fy, 1]``, so its z is
-    ``o_z + d * ray_z(u, v)``; the rays depend on the camera alone and are computed once per camera.
+    ``o_z + d * ray_z(u, v)``; the rays depend on the camera alone and are computed once per camera
+    (float32: millimetre precision is ample and halves the memory traffic).
     """
 
     def __init__(self):
         self._key = None
         self._rays_w = None
         self._origin = None
+        self._ws_key = None
+        self._ws = None
 
     def _prepare(self, camera: PinholeCamera) -> None:
         key = (camera.width_px, camera.height_px, camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px,
@@ -76,18 +79,36 @@ class HeightMapper:
         rays_c = np.stack([(u - camera.cx_px) / camera.fx_px, (v - camera.cy_px) / camera.fy_px,
                            np.ones_like(u)], axis=-1)
         R = np.asarray(camera.world_from_camera, dtype=float)[:3, :3]
-        self._rays_w = rays_c @ R.T  # (H, W, 3)
+        self._rays_w = np.ascontiguousarray((rays_c @ R.T).transpose(2, 0, 1)).astype(np.float32)  # (3, H, W)
         self._origin = np.asarray(camera.world_from_camera, dtype=float)[:3, 3]
         self._key = key
+        self._ws_key = None
 
     def height_m(self, frame: RGBDFrame, table_z_m: float = 0.0) -> np.ndarray:
         self._prepare(frame.camera)
-        return self._origin[2] + frame.depth_m * self._rays_w[..., 2] - table_z_m
+        d = np.asarray(frame.depth_m, dtype=np.float32)
+        return d * self._rays_w[2] + np.float32(self._origin[2] - table_z_m)
 
     def xy_m(self, frame: RGBDFrame) -> np.ndarray:
         """World (x, y) of every pixel's surface point, (H, W, 2)."""
         self._prepare(frame.camera)
-        return self._origin[:2] + frame.depth_m[..., None] * self._rays_w[..., :2]
+        d = np.asarray(frame.depth_m, dtype=np.float32)
+        return np.stack([self._origin[0] + d * self._rays_w[0], self._origin[1] + d * self._rays_w[1]], axis=-1)
+
+    def table_workspace(self, camera: PinholeCamera, workspace_xy_m, table_z_m: float = 0.0) -> np.ndarray:
+        """Pixels whose ray meets the table plane inside the workspace rectangle (per camera, cached).
+        Cloth lies within millimetres to centimetres of the table, so its pixels are classified as
+        their table-plane point is; tall objects near the edge (arm bases) land further out."""
+        self._prepare(camera)
+        key = (self._key, tuple(workspace_xy_m), table_z_m)
+        if key != self._ws_key:
+            t = (table_z_m - self._origin[2]) / self._rays_w[2]
+            x = self._origin[0] + t * self._rays_w[0]
+            y = self._origin[1] + t * self._rays_w[1]
+            x0, x1, y0, y1 = workspace_xy_m
+            self._ws = (t > 0) & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+            self._ws_key = key
+        return self._ws
 
 
 class FabricMasker:
@@ -105,7 +126,7 @@ class FabricMasker:
         if not isinstance(frame, RGBDFrame):
             raise PerceptionError(f"expected an RGBDFrame, got {type(frame).__name__}")
         cfg = self.config
-        depth = np.asarray(frame.depth_m, dtype=float)
+        depth = np.asarray(frame.depth_m)
         valid = np.isfinite(depth) & (depth > 0)
         invalid_fraction = 1.0 - valid.mean()
         if invalid_fraction > cfg.max_invalid_depth_fraction:
@@ -116,9 +137,8 @@ class FabricMasker:
         if rgb.dtype != np.uint8:
             raise PerceptionError(f"rgb must be uint8, got {rgb.dtype}")
 
-        # Invalid pixels get the table's depth so they fall out of the height test.
-        safe = RGBDFrame(rgb=rgb, depth_m=np.where(valid, depth, 1.0), camera=frame.camera)
-        height = self._heights.height_m(safe, cfg.table_z_m)
+        height = self._heights.height_m(frame, cfg.table_z_m)
+        # NaN heights compare False, so invalid pixels fall out of the depth test by themselves.
         not_too_high = height <= cfg.max_height_m
         if cfg.method in ("depth", "depth_or_colour"):
             by_depth = valid & (height >= cfg.min_height_m) & not_too_high
@@ -132,9 +152,7 @@ class FabricMasker:
             m = by_depth | by_colour
 
         if cfg.workspace_xy_m is not None:
-            x0, x1, y0, y1 = cfg.workspace_xy_m
-            xy = self._heights.xy_m(safe)
-            m &= (xy[..., 0] >= x0) & (xy[..., 0] <= x1) & (xy[..., 1] >= y0) & (xy[..., 1] <= y1)
+            m &= self._heights.table_workspace(frame.camera, cfg.workspace_xy_m, cfg.table_z_m)
 
         m = self._clean(m)
         n = int(m.sum())
@@ -151,7 +169,8 @@ class FabricMasker:
         else:
             border = np.concatenate([rgb[0], rgb[-1], rgb[:, 0], rgb[:, -1]]).astype(float)
             table = np.median(border, axis=0)
-        d2 = ((rgb.astype(np.float32) - table.astype(np.float32)) ** 2).sum(axis=-1)
+        diff = rgb.astype(np.int16) - np.round(table).astype(np.int16)
+        d2 = (diff.astype(np.int32) ** 2).sum(axis=-1)
         return d2 > cfg.colour_threshold ** 2
 
     def _clean(self, m: np.ndarray) -> np.ndarray:
@@ -161,10 +180,16 @@ class FabricMasker:
             kernel = np.ones((cfg.open_kernel_px, cfg.open_kernel_px), np.uint8)
             m8 = cv2.morphologyEx(m8, cv2.MORPH_OPEN, kernel)
         if cfg.min_component_px > 0:
-            n, labels, stats, _ = cv2.connectedComponentsWithStats(m8, connectivity=8)
+            # labelling only the bounding box of what is left costs a third of labelling the image
+            x, y, w, h = cv2.boundingRect(m8)
+            out = np.zeros(m8.shape, dtype=bool)
+            if w == 0 or h == 0:
+                return out
+            n, labels, stats, _ = cv2.connectedComponentsWithStats(m8[y:y + h, x:x + w], connectivity=8)
             keep = np.zeros(n, dtype=bool)
             keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= cfg.min_component_px
-            return keep[labels]
+            out[y:y + h, x:x + w] = keep[labels]
+            return out
         return m8.astype(bool)
 
 
