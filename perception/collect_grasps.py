@@ -28,7 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from kinematics.errors import ConfigError, FabricFoldError
-from perception.grasping.action_maps import ActionMapConfig, ViewIndex, decode, make_views, valid_in_image
+from perception.grasping.action_maps import (ActionMapConfig, ViewIndex, decode, graspable, make_views,
+                                             valid_in_image)
 from perception.grasping.base import PRIMITIVES, GraspAction
 from perception.grasping.replay import GraspSample, ReplayWriter, done_episodes, view_to_uint8
 
@@ -171,6 +172,7 @@ class CollectConfig:
 
 def _choose(views, obs, cfg_maps, scorer, epsilon, rng):
     """(ViewIndex, action, source) or None when no view pixel is valid."""
+    grasp_mask = graspable(obs.mask, cfg_maps)
     if scorer is not None and rng.random() >= epsilon:
         values = scorer(views)
         scored = np.where(views.valid, values, -np.inf).reshape(-1)
@@ -179,14 +181,14 @@ def _choose(views, obs, cfg_maps, scorer, epsilon, rng):
             y, x = divmod(rem, views.valid.shape[2])
             idx = views.index_of(n, x, y)
             act = decode(views, idx, cfg_maps, scored[flat])
-            if valid_in_image(act, obs.mask, None):
+            if valid_in_image(act, grasp_mask, None):
                 return idx, act, "greedy"
     for _ in range(50):
         idx = random_index(views.valid, len(views.scales), rng)
         if idx is None:
             return None
         act = decode(views, idx, cfg_maps)
-        if valid_in_image(act, obs.mask, None):
+        if valid_in_image(act, grasp_mask, None):
             return idx, act, "random"
     return None
 

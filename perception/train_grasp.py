@@ -162,7 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
     d = TrainConfig()
     p = argparse.ArgumentParser(prog="python -m perception.train_grasp", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--replay", type=Path, default=Path("data/grasp_replay"), help="replay folder (collect_grasps --out)")
+    p.add_argument("--replay", type=Path, default=Path("data/grasp_replay"),
+                   help="replay folder (collect_grasps --out)")
     p.add_argument("--out", type=Path, default=DEFAULT_WEIGHTS, help="weights file to write")
     p.add_argument("--epochs", type=int, default=d.epochs)
     p.add_argument("--batch", type=int, default=d.batch)

@@ -46,6 +46,8 @@ class ActionMapConfig:
     # each other: such scales are invalid for that observation (fling, pick_drag)
     min_fling_width_px: float = 100.0
     min_drag_width_px: float = 60.0
+    # grasp this far inside the mask edge (image px), so the fingers close on cloth, not beside it
+    edge_inset_px: int = 4
 
     def __post_init__(self):
         if self.view_px < 16 or self.view_px % 16:
@@ -57,8 +59,8 @@ class ActionMapConfig:
         if not 0 < self.grasp_offset_px < self.view_px // 2 or not 0 < self.place_offset_px < self.view_px:
             raise ConfigError(f"offsets must fit inside a {self.view_px} px view: grasp_offset_px="
                               f"{self.grasp_offset_px}, place_offset_px={self.place_offset_px}")
-        if self.margin <= 0 or self.min_side_px <= 0:
-            raise ConfigError("margin and min_side_px must be positive")
+        if self.margin <= 0 or self.min_side_px <= 0 or self.edge_inset_px < 0:
+            raise ConfigError("margin and min_side_px must be positive, edge_inset_px >= 0")
 
     def rotations_rad(self, primitive: str) -> np.ndarray:
         if primitive not in PRIMITIVES:
@@ -167,7 +169,7 @@ def make_views(rgb: np.ndarray, mask: np.ndarray, primitive: str, config: Action
     cloth = np.empty((n, v, v), dtype=bool)
     reach_v = np.empty((n, v, v), dtype=bool)
     affines = np.empty((n, 2, 3))
-    mask8 = mask.astype(np.uint8)
+    mask8 = graspable(mask, config).astype(np.uint8)
     i = 0
     for theta in rots:
         for s in scales:
@@ -184,6 +186,15 @@ def make_views(rgb: np.ndarray, mask: np.ndarray, primitive: str, config: Action
         widths = 2.0 * config.grasp_offset_px / (zoom * scales)
         valid.reshape(len(rots), len(scales), v, v)[:, widths < min_w] = False
     return ViewSet(primitive, images, valid, affines, rots, scales, zoom, (h, w))
+
+
+def graspable(mask: np.ndarray, config: ActionMapConfig) -> np.ndarray:
+    """The fabric mask shrunk by ``edge_inset_px``: where a grasp may land."""
+    if config.edge_inset_px == 0:
+        return mask
+    r = config.edge_inset_px
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    return cv2.erode(mask.astype(np.uint8), kernel) > 0
 
 
 def view_to_image(views: ViewSet, n: int, xy_view: np.ndarray) -> np.ndarray:
@@ -219,7 +230,8 @@ def action_pixels(action: GraspAction) -> tuple[np.ndarray, np.ndarray]:
 
 
 def valid_in_image(action: GraspAction, mask: np.ndarray, reachable: np.ndarray | None) -> bool:
-    """The full-resolution check of what the view masks approximated."""
+    """The full-resolution check of what the view masks approximated; ``mask`` is where grasps
+    may land (``graspable``)."""
     h, w = mask.shape
     p1, p2 = action_pixels(action)
     pts = np.round(np.stack([p1, p2])).astype(int)
@@ -241,6 +253,7 @@ def best_actions(views: ViewSet, values: np.ndarray, config: ActionMapConfig, ma
     if values.shape != views.valid.shape:
         raise PerceptionError(f"value maps {values.shape} do not match the views {views.valid.shape}")
     scored = np.where(views.valid, values, -np.inf).reshape(-1)
+    mask = graspable(mask, config)
     n_valid = int(views.valid.sum())
     v = config.view_px
     out: list[tuple[GraspAction, ViewIndex]] = []

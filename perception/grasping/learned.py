@@ -27,10 +27,15 @@ class ValueMapPolicyConfig:
     chunk_views: int = 32  # views per forward pass (bounds memory; small chunks are not slower here)
     min_mask_px: int = 50
     min_separation_px: float = 6.0
+    # torch intra-op threads (None: leave torch's setting). On a shared 2-core machine one thread
+    # is several times faster than two: the second only spins while other processes hold the core.
+    threads: int | None = None
 
     def __post_init__(self):
         if self.chunk_views < 1 or self.min_mask_px < 1 or self.min_separation_px < 0:
             raise ConfigError("chunk_views and min_mask_px must be >= 1, min_separation_px >= 0")
+        if self.threads is not None and self.threads < 1:
+            raise ConfigError(f"threads must be >= 1 or None, got {self.threads}")
 
 
 class ValueMapPolicy:
@@ -53,6 +58,8 @@ class ValueMapPolicy:
             if r.ndim != 2 or r.dtype != bool:
                 raise ConfigError(f"reachable must be a bool (H, W) image, got {r.dtype} {r.shape}")
         self.reachable = reachable
+        if self.config.threads is not None:
+            torch.set_num_threads(self.config.threads)
 
     @classmethod
     def from_weights(cls, path: Path | str, **kwargs) -> "ValueMapPolicy":

@@ -121,7 +121,8 @@ def load_replay(folder: Path | str) -> ReplayContents:
     """Every complete sample in the folder's replay files (sorted by file, then line order)."""
     folder = Path(folder)
     if not folder.is_dir():
-        raise PerceptionError(f"replay folder {folder} does not exist; collect with `python -m perception.collect_grasps`")
+        raise PerceptionError(f"replay folder {folder} does not exist; "
+                              f"collect with `python -m perception.collect_grasps`")
     samples, bad = [], 0
     for path in sorted(folder.glob(f"*{SUFFIX}")):
         with path.open(encoding="utf-8") as f:

@@ -3,7 +3,7 @@ import pytest
 
 from kinematics.errors import ConfigError, PerceptionError
 from perception.grasping.action_maps import (ActionMapConfig, ViewIndex, action_pixels, best_actions, decode,
-                                             make_views, valid_in_image, view_to_image)
+                                             graspable, make_views, valid_in_image, view_to_image)
 from perception.grasping.base import PRIMITIVES
 
 H, W = 480, 640
@@ -131,3 +131,17 @@ def test_bad_inputs_raise_clear_errors():
     views = make_views(rgb, mask, "fling", ActionMapConfig())
     with pytest.raises(PerceptionError, match="value maps"):
         best_actions(views, np.zeros((2, 64, 64)), ActionMapConfig(), mask, None, 1)
+
+
+def test_grasps_keep_the_edge_inset_from_the_mask_border():
+    cfg = ActionMapConfig(edge_inset_px=6)
+    rgb, mask = _scene()
+    views = make_views(rgb, mask, "pick_place", cfg)
+    values = np.random.default_rng(2).random(views.valid.shape)
+    found = best_actions(views, values, cfg, mask, None, k=30)
+    assert len(found) == 30
+    inner = graspable(mask, cfg)
+    assert inner.sum() < mask.sum()
+    for act, _ in found:
+        u, v = (int(round(c)) for c in act.center_px)
+        assert inner[v, u], act.center_px

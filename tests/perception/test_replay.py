@@ -8,7 +8,8 @@ from perception.grasping.replay import GraspSample, ReplayWriter, done_episodes,
 def _sample(episode=0, step=0, reward=0.1, primitive="fling", seed_px=3):
     rng = np.random.default_rng(episode * 100 + step)
     return GraspSample(episode=episode, step=step, fabric="towel", seed=1000 + episode, primitive=primitive,
-                       rotation=2, scale=1, x_px=seed_px, y_px=5, view=rng.integers(0, 256, (4, 16, 16), dtype=np.uint8),
+                       rotation=2, scale=1, x_px=seed_px, y_px=5,
+                       view=rng.integers(0, 256, (4, 16, 16), dtype=np.uint8),
                        reward=reward, coverage_before=0.3, coverage_after=0.3 + reward, executed=True,
                        skill_success=True, source="random", center_px=(10.5, 20.25), angle_rad=0.3, width_px=80.0)
 

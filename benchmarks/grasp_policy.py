@@ -1,0 +1,197 @@
+"""``python -m benchmarks.grasp_policy``: the learned grasp policy against the geometric baseline.
+
+``--latency``: decision latency (views + value net + masked argmax + decoding, per primitive) of
+the learned policy and of the geometric baseline on dry-run observations.
+
+``--compare``: mean coverage after ``--actions`` actions on held-out seeds (0..N-1; collection
+uses seeds >= 1000), towel and T-shirt from the crumpled state. Both policies run through the same
+loop: observe, Eq. 3 / Eq. 4 primitive choice (``trees.policy.choose_primitive``, rng seeded by the
+trial seed), the policy's best-first candidates, the first whose skill moves the arms counts as the
+action (refused plans fall back to the next candidate, as the unfold tree does; if none moves,
+the action is spent). One JSON file per trial in ``--out``: rerunning resumes.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+POLICIES = ("geometric", "learned")
+
+
+@dataclass(frozen=True)
+class Trial:
+    fabric: str
+    seed: int
+    policy: str
+    actions: int
+    weights: str
+    out: str
+
+    @property
+    def path(self) -> Path:
+        return Path(self.out) / f"{self.policy}-{self.fabric}-seed{self.seed}.json"
+
+
+def _policy(name: str, weights: str, threads: int = 1):
+    from perception.grasping.geometric import GeometricGraspPolicy
+    from perception.grasping.learned import ValueMapPolicy, ValueMapPolicyConfig
+
+    if name == "geometric":
+        return GeometricGraspPolicy()
+    return ValueMapPolicy(weights, ValueMapPolicyConfig(threads=threads))
+
+
+def run_trial(trial: Trial) -> dict:
+    import torch
+
+    from executive.cell import CellRequest, build_sim_cell
+    from perception.collect_grasps import DryRunActor
+    from trees.config import TreeConfig
+    from trees.deps import PerceptionKit, default_perception
+    from trees.policy import choose_primitive
+
+    torch.set_num_threads(1)
+    base = default_perception()
+    kit = PerceptionKit(base.masker, base.detector, _policy(trial.policy, trial.weights))
+    t0 = time.perf_counter()
+    cell = build_sim_cell(CellRequest(trial.fabric, "crumpled", trial.seed), kit)
+    try:
+        config = cell.tree_config(TreeConfig(), trial.fabric)
+        pairs = config.unfold.same_side_pairs.get(trial.fabric, ())
+        actor = DryRunActor(cell, kit)
+        rng = np.random.default_rng(trial.seed)
+        obs = actor.observe()
+        curve, log, decide_s = [obs.coverage], [], []
+        for _ in range(trial.actions):
+            keypoints = kit.detector.detect(obs.frame, obs.mask, trial.fabric)
+            choice = choose_primitive(obs.coverage, keypoints, obs.frame.camera, pairs, rng, config.unfold.policy)
+            td = time.perf_counter()
+            cands = kit.grasp_policy.candidates(obs.frame, obs.mask, choice.primitive, keypoints=keypoints, k=5)
+            decide_s.append(time.perf_counter() - td)
+            entry = {"primitive": choice.primitive, "candidates": len(cands), "executed": False, "reason": ""}
+            lost = False
+            for i, action in enumerate(cands):
+                outcome, after = actor.execute(action, obs)
+                entry.update(tried=i + 1, success=outcome.success, reason=outcome.reason[:120])
+                if outcome.executed:
+                    entry["executed"] = True
+                    lost = after is None  # the cloth left the camera's view
+                    obs = obs if lost else after
+                    break
+            curve.append(0.0 if lost else obs.coverage)
+            log.append(entry)
+            if lost:
+                break
+        result = {**asdict(trial), "coverage_curve": curve, "coverage_final": curve[-1],
+                  "mesh_coverage_final": cell.ground_truth_coverage(), "initial_mesh_coverage":
+                  cell.initial_state.get("mesh_coverage"), "actions_log": log,
+                  "decision_s_median": float(np.median(decide_s)) if decide_s else None,
+                  "wall_s": time.perf_counter() - t0}
+    finally:
+        cell.close()
+    trial.path.write_text(json.dumps(result, indent=1))
+    return result
+
+
+def compare(args) -> int:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    trials = [Trial(f, s, p, args.actions, str(args.weights), str(out)) for s in range(args.seeds)
+              for f in args.fabrics for p in args.policies]
+    todo = [t for t in trials if not t.path.exists()]
+    print(f"{len(trials)} trials, {len(trials) - len(todo)} already done", flush=True)
+    if todo:
+        with ProcessPoolExecutor(args.workers) as pool:
+            for r in pool.map(run_trial, todo):
+                print(f"{r['policy']:9s} {r['fabric']:6s} seed {r['seed']:2d}: coverage "
+                      + " -> ".join(f"{c:.3f}" for c in r["coverage_curve"]) + f" ({r['wall_s']:.0f} s)", flush=True)
+    print(summarise(out, trials))
+    return 0
+
+
+def summarise(out: Path, trials: list[Trial]) -> str:
+    rows = ["| fabric | policy | seeds | coverage before | coverage after N (Eq. 1, mean ± std) "
+            "| mesh coverage after |",
+            "|---|---|---|---|---|---|"]
+    by = {}
+    for t in trials:
+        if t.path.exists():
+            by.setdefault((t.fabric, t.policy), []).append(json.loads(t.path.read_text()))
+    for (fabric, policy), rs in sorted(by.items()):
+        final = np.array([r["coverage_final"] for r in rs])
+        init = np.array([r["coverage_curve"][0] for r in rs])
+        mesh = np.array([r["mesh_coverage_final"] for r in rs])
+        rows.append(f"| {fabric} | {policy} | {len(rs)} (seeds {sorted(r['seed'] for r in rs)}) | {init.mean():.3f} | "
+                    f"{final.mean():.3f} ± {final.std():.3f} | {mesh.mean():.3f} |")
+    return "\n".join(rows)
+
+
+def latency(args) -> int:
+    import torch
+
+    from executive.cell import CellRequest, build_sim_cell
+    from perception.grasping.base import PRIMITIVES
+    from trees.deps import default_perception
+
+    torch.set_num_threads(args.threads)
+    kit = default_perception()
+    policies = {p: _policy(p, str(args.weights), args.threads) for p in args.policies}
+    for fabric in args.fabrics:
+        cell = build_sim_cell(CellRequest(fabric, "crumpled", 0), kit)
+        try:
+            frame = cell.backend.capture("overhead")
+            mask = kit.masker.mask(frame)
+        finally:
+            cell.close()
+        for name, pol in policies.items():
+            for prim in PRIMITIVES:
+                pol.candidates(frame, mask, prim, k=5)  # warm-up
+                ts = []
+                for _ in range(args.reps):
+                    t = time.perf_counter()
+                    pol.candidates(frame, mask, prim, k=5)
+                    ts.append(time.perf_counter() - t)
+                views = ""
+                if name == "learned":
+                    views = f", {len(pol.action_maps.rotations_rad(prim)) * len(pol.action_maps.scales)} views of " \
+                            f"{pol.action_maps.view_px}^2"
+                print(f"{fabric:6s} {name:9s} {prim:10s}: median {1000 * np.median(ts):7.1f} ms, "
+                      f"min {1000 * min(ts):7.1f} ms over {args.reps} decisions "
+                      f"({args.threads} torch thread(s){views})")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m benchmarks.grasp_policy", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--latency", action="store_true")
+    p.add_argument("--compare", action="store_true")
+    p.add_argument("--weights", type=Path, default=Path("perception/weights/grasp_value.pt"))
+    p.add_argument("--policies", nargs="+", choices=POLICIES, default=list(POLICIES))
+    p.add_argument("--fabrics", nargs="+", choices=("towel", "tshirt"), default=["towel", "tshirt"])
+    p.add_argument("--seeds", type=int, default=20, help="held-out seeds 0..N-1")
+    p.add_argument("--actions", type=int, default=5)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--reps", type=int, default=10)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--out", type=Path, default=Path("runs/grasp_policy_compare"))
+    args = p.parse_args(argv)
+    if not (args.latency or args.compare):
+        p.error("choose --latency and/or --compare")
+    rc = 0
+    if args.latency:
+        rc |= latency(args)
+    if args.compare:
+        rc |= compare(args)
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())
