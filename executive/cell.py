@@ -82,7 +82,8 @@ def build_sim_cell(request: CellRequest, perception: PerceptionKit) -> Cell:
     from kinematics.dual_arm import HOME_Q_RAD, RETRACT_Q_RAD, DualArmConfig
     from kinematics.trajectory import TrajectoryPlanner
     from perception.coverage import CoverageEstimator
-    from sim import PybulletWorld, TowelSpec, TShirtSpec, WorldConfig
+    from sim.garments import TowelSpec, TShirtSpec
+    from sim.world import PybulletWorld, WorldConfig
     from sim.states import InitialStates
 
     try:
