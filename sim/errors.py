@@ -1,7 +1,7 @@
 """Errors raised by the dry-run world. All derive from ``kinematics.errors.FabricFoldError``."""
 from __future__ import annotations
 
-from kinematics.errors import ConfigError, FabricFoldError
+from kinematics.errors import ConfigError, FabricFoldError, TrajectoryRefused
 
 
 class SimError(FabricFoldError):
@@ -24,3 +24,7 @@ class ClothUnstable(SimError):
 
 class BusyError(SimError):
     """A new activity was started while one is in progress (call ``stop`` first)."""
+
+
+class TrajectoryMismatch(SimError, TrajectoryRefused):
+    """A trajectory does not start where the arms are, so following it would jump."""

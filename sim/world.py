@@ -25,7 +25,7 @@ from sim.arms import FINGER_LINK, SimArms
 from sim.camera import CameraSpec, SimCamera, front_spec, overhead_spec
 from sim.cloth import Cloth, ClothParams
 from sim.coverage import CoverageConfig, mesh_coverage
-from sim.errors import BusyError, ClothUnstable, SimError, UnknownName
+from sim.errors import BusyError, ClothUnstable, SimError, TrajectoryMismatch, UnknownName
 from sim.garments import GarmentMesh, GarmentSpec, TowelSpec, TShirtSpec, make_mesh
 
 
@@ -190,16 +190,20 @@ class PybulletWorld:
             raise ConfigError(f"trajectory positions must be finite (14,), got shape {q0.shape}")
         err = np.max(np.abs(q0 - self.joint_positions_rad()))
         if err > self.config.start_tolerance_rad:
-            raise SimError(f"trajectory starts {err:.3f} rad away from the current joints "
+            raise TrajectoryMismatch(f"trajectory starts {err:.3f} rad away from the current joints "
                            f"(tolerance {self.config.start_tolerance_rad} rad)")
         self._activity = _Motion(trajectory, self._time_s, duration)
 
     def hold(self, duration_s: float, until_settled: bool = True) -> None:
         if self.busy:
             raise BusyError("hold() while an execute/hold is in progress; call stop() first")
-        if not math.isfinite(duration_s) or duration_s < 0:
+        try:
+            duration = float(duration_s)
+        except (TypeError, ValueError):
+            raise ConfigError(f"hold duration_s must be a number, got {duration_s!r}") from None
+        if not math.isfinite(duration) or duration < 0:
             raise ConfigError(f"hold duration_s must be finite and >= 0, got {duration_s}")
-        self._activity = _Hold(self._time_s, float(duration_s), bool(until_settled))
+        self._activity = _Hold(self._time_s, duration, bool(until_settled))
 
     def stop(self) -> None:
         self._activity = None

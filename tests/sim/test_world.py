@@ -4,7 +4,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from kinematics.errors import ConfigError, FabricFoldError
+from kinematics.errors import ConfigError, FabricFoldError, TrajectoryRefused
 from skills.backend import GraspReport, RobotBackend
 from sim.errors import BusyError, SimError, UnknownName
 from sim.scripted import ScriptedArms
@@ -80,7 +80,7 @@ def test_execute_follows_the_path_and_kinematic_stepping_skips_physics_at_rest(w
 
 def test_execute_refuses_bad_trajectories(world):
     q = world.joint_positions_rad()
-    with pytest.raises(SimError, match="away from the current joints"):
+    with pytest.raises(TrajectoryRefused, match="away from the current joints"):
         world.execute(LinearPath(q + 0.5, q, 1.0))
     with pytest.raises(ConfigError):
         world.execute(LinearPath(q[:7], q[:7], 1.0))
@@ -106,6 +106,8 @@ def test_hold_until_settled_ends_early_and_fixed_hold_lasts(world):
     assert world.time_s() - t0 == pytest.approx(0.5, abs=world.control_period_s)
     with pytest.raises(ConfigError):
         world.hold(float("nan"))
+    with pytest.raises(ConfigError):
+        world.hold("long")
 
 
 def _put_tool_at(world, arm, point):
