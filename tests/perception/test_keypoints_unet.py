@@ -77,3 +77,13 @@ def test_save_load_round_trip_and_detect_output(tmp_path):
     assert all(0.0 <= k.confidence <= 1.0 for k in ks.keypoints)
     with pytest.raises(PerceptionError, match="fabric"):
         det.detect(frame, FabricMasker().mask(frame), "sock")
+
+
+def test_learned_alias_loads_weights_for_the_executive(tmp_path):
+    from perception.keypoints.learned import LearnedKeypointDetector
+
+    path = save_unet(KeypointUNet(UNetConfig(base_channels=4, levels=2, input_px=32)), tmp_path / "w.pt")
+    det = LearnedKeypointDetector.from_weights(path)
+    assert det.name == "unet_keypoints" and det.config.input_px == 32
+    with pytest.raises(MissingWeights, match="train_keypoints"):
+        LearnedKeypointDetector.from_weights(tmp_path / "missing.pt")
