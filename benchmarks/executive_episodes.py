@@ -19,9 +19,11 @@ from executive.run import default_services, main
 def _row(tree: str, seed: int, rc: int, summary: dict | None, wall_s: float) -> str:
     if summary is None:
         return f"{tree:12s} seed {seed}: exit {rc}, no summary ({wall_s:.1f} s)"
-    cov0 = summary["coverage_initial"]
-    return (f"{tree:12s} seed {seed}: {summary['status']:8s} coverage {cov0 if cov0 is None else f'{cov0:.3f}'}"
-            f" -> {summary['coverage_final']:.3f} (mesh {summary['mesh_coverage_final']:.3f}), "
+    def fmt(c):
+        return "  ?  " if c is None else f"{c:.3f}"
+
+    return (f"{tree:12s} seed {seed}: {summary['status']:8s} coverage {fmt(summary['coverage_initial'])}"
+            f" -> {fmt(summary['coverage_final'])} (mesh {fmt(summary['mesh_coverage_final'])}), "
             f"folded {'yes' if summary['folded'] else 'no '}, {summary['actions']:2d} actions "
             f"+ {summary['refused_attempts']:2d} refused, {summary['wall_time_s']:6.1f} s wall "
             f"(+{summary['setup_wall_time_s']:.1f} s setup), {summary['backend_time_s']:6.1f} s sim"

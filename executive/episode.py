@@ -13,7 +13,8 @@ from executive.loop import LoopConfig, run_loop
 from executive.progress import ProgressReporter
 from executive.report import plot_coverage, write_summary, write_tree_dumps
 from executive.trace import TraceRecorder
-from trees.keys import FAILURE_REASON_KEY, FOLDED_KEY, OBS_COVERAGE_KEY
+from kinematics.errors import FabricFoldError
+from trees.keys import FAILURE_REASON_KEY, FOLDED_KEY
 from trees.registry import factory
 
 
@@ -76,12 +77,14 @@ def _run(options, perception, services, cell, setup_wall_s) -> int:
     trace.close()
 
     storage = py_trees.blackboard.Blackboard.storage
+    final_note = ""
     try:
         final_coverage, final_rgb = _measure(cell, perception)
     except KeyboardInterrupt:
-        final_coverage, final_rgb = storage.get(OBS_COVERAGE_KEY, float("nan")), None
-    if final_rgb is not None:
-        progress.finish(final_coverage, final_rgb)
+        final_coverage, final_rgb, final_note = None, None, "interrupted before the final measurement"
+    except FabricFoldError as e:  # e.g. the cloth left the camera's view: no mask to measure
+        final_coverage, final_rgb, final_note = None, None, f"final measurement failed: {e}"
+    progress.finish(final_coverage, final_rgb)
     rows = progress.rows
     initial = progress.observations.get(1, (None,))[0]
     coverages = [initial] + [r.coverage_after for r in rows] if initial is not None else []
@@ -104,7 +107,7 @@ def _run(options, perception, services, cell, setup_wall_s) -> int:
         "status": result.status, "folded": folded, "fold_sequence_completed": sequence_done,
         "fold_verdict": None if verdict is None else asdict(verdict),
         "failure_reason": storage.get(FAILURE_REASON_KEY, "") if result.status != "SUCCESS" else "",
-        "coverage_initial": initial, "coverage_final": final_coverage,
+        "coverage_initial": initial, "coverage_final": final_coverage, "coverage_final_note": final_note,
         "coverage_after_unfold": (fold_rows[0].coverage_before if fold_rows else None),
         "mesh_coverage_final": cell.ground_truth_coverage() if cell.ground_truth_coverage else None,
         "actions": len(executed), "actions_succeeded": sum(r.success for r in executed),
@@ -121,11 +124,16 @@ def _run(options, perception, services, cell, setup_wall_s) -> int:
         "action_log": [asdict(r) for r in rows], "files": files,
     }
     write_summary(summary, out / "summary.json")
-    emit(f"summary: {result.status}, coverage {initial if initial is None else round(initial, 3)} -> "
-         f"{final_coverage:.3f}, folded {'yes' if folded else 'no'}"
-         + (f" (judge: {verdict.reason or 'ok'})" if verdict is not None else "") + f", {len(executed)} actions ({len(rows) - len(executed)} refused plans), "
-         f"{result.wall_time_s:.1f} s wall ({setup_wall_s:.1f} s setup), {result.backend_time_s:.1f} s simulated"
-         + (f"; reason: {summary['failure_reason']}" if summary["failure_reason"] else "") + f" -> {out}")
+
+    def fmt(c):
+        return "?" if c is None else f"{c:.3f}"
+
+    judged = f" (judge: {verdict.reason or 'ok'})" if verdict is not None else ""
+    reason = f"; reason: {summary['failure_reason']}" if summary["failure_reason"] else ""
+    emit(f"summary: {result.status}, coverage {fmt(initial)} -> {fmt(final_coverage)}, "
+         f"folded {'yes' if folded else 'no'}{judged}, {len(executed)} actions "
+         f"({len(rows) - len(executed)} refused plans), {result.wall_time_s:.1f} s wall "
+         f"({setup_wall_s:.1f} s setup), {result.backend_time_s:.1f} s simulated{reason} -> {out}")
     if result.interrupted:
         return EXIT_INTERRUPTED
     return EXIT_OK if result.status == "SUCCESS" else EXIT_FAILED

@@ -70,22 +70,25 @@ class ProgressReporter:
         self._seen_records = len(log)
         self._resolve()
 
-    def _resolve(self, final: tuple[float, np.ndarray] | None = None) -> None:
+    def _resolve(self, final: tuple[float | None, np.ndarray | None] | None = None) -> None:
         still = []
         for rec in self._pending:
             after = self.observations.get(rec.observation_index + 1, final)
             if after is None:
                 still.append(rec)
                 continue
-            image = save_overhead(after[1], self.out_dir / f"overhead_{rec.index:02d}_{rec.primitive}.png")
-            row = ActionRow(rec.index, rec.executed, rec.phase, rec.primitive, rec.label, rec.params, rec.success, rec.reason,
-                            rec.coverage_before, after[0], rec.duration_s, image.name)
+            coverage, rgb = after
+            image = None if rgb is None else save_overhead(
+                rgb, self.out_dir / f"overhead_{rec.index:02d}_{rec.primitive}.png").name
+            row = ActionRow(rec.index, rec.executed, rec.phase, rec.primitive, rec.label, rec.params, rec.success,
+                            rec.reason, rec.coverage_before, coverage, rec.duration_s, image)
             self.rows.append(row)
             self.emit(self.format_row(row))
         self._pending = still
 
-    def finish(self, final_coverage: float, final_rgb: np.ndarray) -> None:
-        """Actions with no observation after them (the last fold step) get the final measurement."""
+    def finish(self, final_coverage: float | None, final_rgb: np.ndarray | None) -> None:
+        """Actions with no observation after them (the last fold step) get the final measurement;
+        ``None`` when there is none (then their coverage after is unknown)."""
         self._resolve(final=(final_coverage, final_rgb))
 
     @staticmethod

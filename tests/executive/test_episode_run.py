@@ -99,3 +99,34 @@ def test_two_episodes_in_one_process_do_not_share_blackboard_state(tmp_path):
         summary = json.loads((out / "summary.json").read_text())
         assert summary["coverage_initial"] == pytest.approx(0.3)
         assert summary["action_log"][0]["index"] == 1
+
+
+def test_unmeasurable_final_state_is_reported_not_invented(tmp_path):
+    class LosesCloth(FakeBackend):
+        """After the first action the cloth is out of view: the masker finds nothing."""
+
+    world = FakeWorld(coverage=0.85)
+    world.uv = {}  # no keypoints: the gate stays closed, so the loop acts
+    backend = LosesCloth(world)
+    services = fake_services(world, backend)
+
+    from kinematics.errors import PerceptionError
+
+    class EmptyMasker:
+        calls = 0
+
+        def mask(self, frame):
+            EmptyMasker.calls += 1
+            if EmptyMasker.calls > 2:
+                raise PerceptionError("no cloth in view")
+            return frame.rgb[..., 0] > 0
+
+    from dataclasses import replace
+    kit = services.perception(None)
+    services = replace(services, perception=lambda options: replace(kit, masker=EmptyMasker()))
+    out = tmp_path / "run"
+    assert main(["--tree", "unfold", "--out", str(out)], services=services) == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["coverage_final"] is None
+    assert "final measurement failed: no cloth in view" == summary["coverage_final_note"]
+    assert "no cloth in view" in summary["failure_reason"]
