@@ -45,6 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--s2", type=float, default=defaults.unfold.policy.s2, help="Eq. 3 threshold S2 / unfold gate")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<tree>-<UTC time>/)")
     p.add_argument("--gui", action="store_true", help="show the pybullet GUI")
+    p.add_argument("--park", choices=("retract", "home"), default="retract",
+                   help="arm pose between actions: retract (out of the overhead view) or the kinematics home")
     p.add_argument("--dump-only", action="store_true", help="write the tree dumps and exit without running")
     p.add_argument("--keypoint-weights", type=Path, default=None,
                    help="learned keypoint detector weights (default: the geometric heuristic)")
@@ -65,6 +67,7 @@ class RunOptions:
     config: TreeConfig
     keypoint_weights: Path | None = None
     grasp_weights: Path | None = None
+    park: str = "retract"
 
 
 def parse_options(argv: list[str] | None) -> RunOptions:
@@ -84,7 +87,7 @@ def parse_options(argv: list[str] | None) -> RunOptions:
     config = replace(base, seed=a.seed, unfold=unfold)
     out = a.out or Path("runs") / f"{a.tree}-{datetime.now(timezone.utc):%Y%m%d-%H%M%S}"
     return RunOptions(a.tree, fabric, a.init, a.seed, out, a.gui, a.dump_only, config, a.keypoint_weights,
-                      a.grasp_weights)
+                      a.grasp_weights, a.park)
 
 
 @dataclass(frozen=True)
@@ -106,7 +109,8 @@ def _default_perception(options: RunOptions):
 def _default_cell(options: RunOptions, perception):
     from executive.cell import CellRequest, build_sim_cell
 
-    return build_sim_cell(CellRequest(options.fabric, options.init, options.seed, options.gui), perception)
+    return build_sim_cell(CellRequest(options.fabric, options.init, options.seed, options.gui, options.park),
+                          perception)
 
 
 def default_services() -> Services:
