@@ -117,7 +117,7 @@ def _run(options, perception, services, cell, setup_wall_s) -> int:
         "backend_time_s": result.backend_time_s, "ticks": result.ticks,
         "initial_state": cell.initial_state, "calibration": asdict(cell.calibration),
         "config": {"s1": config.unfold.policy.s1, "s2": config.unfold.policy.s2,
-                   "max_actions": config.unfold.max_actions, "seed": config.seed},
+                   "max_actions": config.unfold.max_actions, "seed": config.seed, "park": options.park},
         "perception": {"detector": getattr(perception.detector, "name", type(perception.detector).__name__),
                        "grasp_policy": getattr(perception.grasp_policy, "name",
                                                type(perception.grasp_policy).__name__)},
