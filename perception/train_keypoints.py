@@ -24,6 +24,7 @@ import torch.nn.functional as F
 from kinematics.errors import FabricFoldError, PerceptionError
 from perception.keypoints.crop import CropTransform, crop_for_mask, crop_input
 from perception.keypoints.dataset import KeypointSample, read_coco
+from perception.keypoints.heuristic import HeuristicKeypointDetector
 from perception.keypoints.unet import (ALL_KEYPOINTS, DEFAULT_WEIGHTS, KeypointUNet, UNetConfig, channels_of,
                                        decode_heatmaps, save_unet)
 from perception.make_keypoint_dataset import DEFAULT_OUT
@@ -55,13 +56,17 @@ class Prepared:
     visible: np.ndarray  # (K_all,) bool
     active: np.ndarray  # (K_all,) bool: the channels of this sample's fabric
     fabric: str
+    baseline_uv_px: np.ndarray | None = None  # the heuristic detector's answer, for comparison
+    baseline_visible: np.ndarray | None = None
 
 
 _CONTEXT = 1.25
 
 
 def prepare(samples: list[KeypointSample], root: Path, cfg: UNetConfig, masker: FabricMasker,
-            label: str = "preparing") -> list[Prepared]:
+            label: str = "preparing", baseline=None) -> list[Prepared]:
+    """Load, mask and crop every sample; with ``baseline`` (a KeypointDetector) also store its
+    full-resolution answer so the report can compare it on the same images."""
     out = []
     bar = Progress(len(samples), label)
     for s in samples:
@@ -84,7 +89,15 @@ def prepare(samples: list[KeypointSample], root: Path, cfg: UNetConfig, masker: 
             if lab.visibility > 0:
                 uv[c] = lab.uv_px
             vis[c] = lab.visibility == 2
-        out.append(Prepared(big.warp(frame.rgb), big.warp(m.astype(np.uint8) * 255), big, uv, vis, active, s.fabric))
+        b_uv = b_vis = None
+        if baseline is not None:
+            b_uv = np.full((len(ALL_KEYPOINTS), 2), np.nan)
+            b_vis = np.zeros(len(ALL_KEYPOINTS), bool)
+            ks = baseline.detect(frame, m, s.fabric)
+            for c, k in zip(channels_of(s.fabric), ks.keypoints):
+                b_uv[c], b_vis[c] = k.uv_px, k.visible
+        out.append(Prepared(big.warp(frame.rgb), big.warp(m.astype(np.uint8) * 255), big, uv, vis, active, s.fabric,
+                            b_uv, b_vis))
         bar.update(1)
     bar.close()
     return out
@@ -140,34 +153,27 @@ def keypoint_loss(heat: torch.Tensor, vis_logit: torch.Tensor, uv: torch.Tensor,
     return heat_loss + vis_weight * vis_loss
 
 
-@torch.no_grad()
-def evaluate(net: KeypointUNet, items: list[Prepared], cfg: UNetConfig, bf16: bool = False,
-             min_confidence: float = 0.5, batch_size: int = 32) -> dict:
-    """Held-out report: pixel error at full resolution of keypoints both labelled visible and
-    detected, per keypoint; detection rate (visible keypoints detected) and false detections."""
-    net.eval()
+def score(items: list[Prepared], predict) -> dict:
+    """Held-out report from ``predict(items) -> [(uv (K_all, 2) full-image px, detected (K_all,))]``:
+    pixel error of keypoints both labelled visible and detected, per keypoint; detection rate
+    (visible keypoints detected) and false detections (occluded/outside keypoints detected)."""
     errs = {f"{f}/{n}": [] for f, n in ALL_KEYPOINTS}
     n_vis = n_det = n_hidden = n_false = 0
-    for i in range(0, len(items), batch_size):
-        chunk = items[i:i + batch_size]
-        x, _, _, _, crops = make_batch(chunk, cfg, None)
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-            heat, vis_logit = net(x)
-        conf = torch.sigmoid(vis_logit.float()).numpy()
-        for b, it in enumerate(chunk):
-            uv_c, _ = decode_heatmaps(heat[b].float())
-            uv = crops[b].to_full(uv_c)
-            for c in np.nonzero(it.active)[0]:
-                det = conf[b, c] >= min_confidence
-                if it.visible[c]:
-                    n_vis += 1
-                    if det:
-                        n_det += 1
-                        errs["/".join(ALL_KEYPOINTS[c])].append(float(np.linalg.norm(uv[c] - it.uv_px[c])))
-                else:
-                    n_hidden += 1
-                    n_false += int(det)
+    for it, (uv, det) in zip(items, predict(items)):
+        for c in np.nonzero(it.active)[0]:
+            if it.visible[c]:
+                n_vis += 1
+                if det[c]:
+                    n_det += 1
+                    errs["/".join(ALL_KEYPOINTS[c])].append(float(np.linalg.norm(uv[c] - it.uv_px[c])))
+            else:
+                n_hidden += 1
+                n_false += int(det[c])
     all_e = np.array([e for v in errs.values() for e in v])
+    per_fabric = {}
+    for fabric in ("towel", "tshirt"):
+        e = np.array([x for k, v in errs.items() if k.startswith(fabric + "/") for x in v])
+        per_fabric[fabric] = float(e.mean()) if len(e) else None
     return {
         "n_images": len(items),
         "mean_px_error": float(all_e.mean()) if len(all_e) else float("nan"),
@@ -176,26 +182,74 @@ def evaluate(net: KeypointUNet, items: list[Prepared], cfg: UNetConfig, bf16: bo
         "detection_rate": n_det / max(n_vis, 1),
         "false_detection_rate": n_false / max(n_hidden, 1),
         "n_visible": n_vis, "n_hidden": n_hidden,
-        "per_keypoint_mean_px": {k: (float(np.mean(v)) if v else None) for k, v in errs.items()},
+        "per_fabric_mean_px": per_fabric,
+        "per_keypoint_mean_px": {k: (round(float(np.mean(v)), 2) if v else None) for k, v in errs.items()},
     }
 
 
+@torch.no_grad()
+def evaluate(net: KeypointUNet, items: list[Prepared], cfg: UNetConfig, bf16: bool = False,
+             min_confidence: float = 0.5, batch_size: int = 32) -> dict:
+    """``score`` of the net (crop, forward, sub-pixel decoding, back to full resolution)."""
+    net.eval()
+
+    def predict(chunk_all):
+        out = []
+        for i in range(0, len(chunk_all), batch_size):
+            chunk = chunk_all[i:i + batch_size]
+            x, _, _, _, crops = make_batch(chunk, cfg, None)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                heat, vis_logit = net(x)
+            conf = torch.sigmoid(vis_logit.float()).numpy()
+            for b in range(len(chunk)):
+                uv_c, _ = decode_heatmaps(heat[b].float())
+                out.append((crops[b].to_full(uv_c), conf[b] >= min_confidence))
+        return out
+
+    return score(items, predict)
+
+
+def evaluate_baseline(items: list[Prepared]) -> dict:
+    """``score`` of the answers ``prepare(baseline=...)`` stored."""
+    return score(items, lambda its: [(it.baseline_uv_px, it.baseline_visible) for it in its])
+
+
+def _lr_factor(progress: float, warmup: float = 0.05) -> float:
+    """Linear warm-up, then cosine decay to 2 % of the peak."""
+    if progress < warmup:
+        return 0.1 + 0.9 * progress / warmup
+    t = min((progress - warmup) / (1 - warmup), 1.0)
+    return 0.02 + 0.98 * 0.5 * (1 + np.cos(np.pi * t))
+
+
 def train(net: KeypointUNet, train_items: list[Prepared], tcfg: TrainConfig, log=print) -> list[float]:
-    """Adam + cosine decay; returns the mean loss of each epoch."""
+    """AdamW with warm-up + cosine decay; returns the mean loss of each epoch. With ``max_minutes``
+    the schedule runs on whichever is further along, steps or wall time, and training stops when
+    either is used up, so a time-boxed run still ends at a low learning rate."""
     rng = np.random.default_rng(tcfg.seed)
     torch.manual_seed(tcfg.seed)
     opt = torch.optim.AdamW(net.parameters(), lr=tcfg.lr, weight_decay=tcfg.weight_decay)
     steps_per_epoch = max(1, int(np.ceil(len(train_items) / tcfg.batch_size)))
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=tcfg.lr, total_steps=tcfg.epochs * steps_per_epoch,
-                                                pct_start=0.15)
+    total = tcfg.epochs * steps_per_epoch
+    budget_s = None if tcfg.max_minutes is None else 60.0 * tcfg.max_minutes
     t0 = time.perf_counter()
     history = []
+    step = 0
+    done = False
     for epoch in range(tcfg.epochs):
         net.train()
         order = rng.permutation(len(train_items))
         bar = Progress(steps_per_epoch, f"epoch {epoch + 1}/{tcfg.epochs}")
         losses = []
         for s in range(steps_per_epoch):
+            progress = step / total
+            if budget_s is not None:
+                progress = max(progress, (time.perf_counter() - t0) / budget_s)
+            if progress >= 1.0:
+                done = True
+                break
+            for g in opt.param_groups:
+                g["lr"] = tcfg.lr * _lr_factor(progress)
             batch = [train_items[j] for j in order[s * tcfg.batch_size:(s + 1) * tcfg.batch_size]]
             x, uv, vis, active, _ = make_batch(batch, net.config, rng)
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=tcfg.bf16):
@@ -204,13 +258,14 @@ def train(net: KeypointUNet, train_items: list[Prepared], tcfg: TrainConfig, log
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            sched.step()
+            step += 1
             losses.append(float(loss.detach()))
             bar.update(1, postfix=f"loss {np.mean(losses[-20:]):.3f}")
         bar.close()
-        history.append(float(np.mean(losses)))
-        if tcfg.max_minutes is not None and (time.perf_counter() - t0) / 60 > tcfg.max_minutes:
-            log(f"stopping after epoch {epoch + 1}: past --max-minutes {tcfg.max_minutes}")
+        if losses:
+            history.append(float(np.mean(losses)))
+        if done:
+            log(f"stopped in epoch {epoch + 1} after {step} steps: time budget of {tcfg.max_minutes} min used up")
             break
     return history
 
@@ -225,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--base-channels", type=int, default=UNetConfig.base_channels)
     ap.add_argument("--input-px", type=int, default=UNetConfig.input_px)
     ap.add_argument("--no-bf16", action="store_true")
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=2, help="torch threads (1 is faster on a loaded machine)")
     ap.add_argument("--max-minutes", type=float, default=None)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
@@ -237,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
                            seed=args.seed, max_minutes=args.max_minutes)
         masker = FabricMasker()
         train_items = prepare(train_s, args.data, ucfg, masker, "preparing train")
-        val_items = prepare(val_s, args.data, ucfg, masker, "preparing val")
+        val_items = prepare(val_s, args.data, ucfg, masker, "preparing val", baseline=HeuristicKeypointDetector())
     except FabricFoldError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
@@ -249,14 +304,18 @@ def main(argv: list[str] | None = None) -> int:
     minutes = (time.perf_counter() - t0) / 60
     report = evaluate(net, val_items, ucfg, bf16=False)
     report_bf16 = evaluate(net, val_items, ucfg, bf16=True)
+    baseline = evaluate_baseline(val_items)
     meta = {"command": "python -m perception.train_keypoints " + " ".join(argv if argv is not None else sys.argv[1:]),
             "train_images": len(train_items), "val_images": len(val_items), "epochs_run": len(history),
             "train_minutes": round(minutes, 1), "loss_per_epoch": [round(h, 4) for h in history],
-            "train_config": asdict(tcfg), "val_fp32": report, "val_bf16_mean_px_error": report_bf16["mean_px_error"]}
+            "train_config": asdict(tcfg), "val_fp32": report, "val_bf16_mean_px_error": report_bf16["mean_px_error"],
+            "val_heuristic_baseline": baseline}
     save_unet(net, args.out, meta)
     args.out.with_suffix(".json").write_text(json.dumps(meta, indent=1))
     print(json.dumps({k: v for k, v in report.items()}, indent=1))
     print(f"bf16 inference mean px error: {report_bf16['mean_px_error']:.2f}")
+    print(f"heuristic baseline on the same images: mean {baseline['mean_px_error']:.2f} px, "
+          f"detection rate {baseline['detection_rate']:.3f}, false detections {baseline['false_detection_rate']:.3f}")
     print(f"trained {len(history)} epochs in {minutes:.1f} min; weights -> {args.out}")
     return 0
 
