@@ -257,8 +257,11 @@ def _tucked_grasp(world, frame, mask):
     flat = g.vertices_m
     half_body = g.spec.body_width_m / 2
     kp = g.keypoints
-    sides = [s for s in ("left", "right") if not _visible(world, frame, nodes[kp[f"{s}_sleeve"]])]
-    side = sides[0] if sides else "left"
+    # The tucked side is the one whose cuff came closest to its shoulder (the paper's Eq. 4 cue).
+    def shrink(s):
+        a, b = kp[f"{s}_sleeve"], kp[f"{s}_shoulder"]
+        return np.linalg.norm(nodes[a, :2] - nodes[b, :2]) / np.linalg.norm(flat[a, :2] - flat[b, :2])
+    side = min(("left", "right"), key=shrink)
     cuff = flat[kp[f"{side}_sleeve"]]
     sleeve = np.flatnonzero(np.sign(flat[:, 0]) == np.sign(cuff[0])) if cuff[0] != 0 else np.arange(len(flat))
     sleeve = sleeve[np.abs(flat[sleeve, 0]) > half_body + 0.01]
@@ -278,6 +281,7 @@ def drag_trial(seed: int, distance_m: float = 0.2) -> DragTrial:
     from skills.pick_place import PickPlace
     covs, statuses = [], []
     before = float("nan")
+    reached = distance_m
     for kind in ("drag", "place"):
         rig = make_rig("tshirt")
         try:
@@ -299,10 +303,12 @@ def drag_trial(seed: int, distance_m: float = 0.2) -> DragTrial:
                 p_m = cam.pixel_ray_to_plane(np.array([drag_px]), 0.0)[0]
                 away = (p_m - c_m)[:2] / np.linalg.norm((p_m - c_m)[:2])
                 place = p_m.copy()
-                place[:2] += distance_m * away
+                place[:2] += reached * away  # as far as the drag went
                 bb.set("/params/pp", PickPlaceParams(drag_px, pixel_of(w, place)))
                 leaf = PickPlace("pick_place", "/params/pp")
             status, res, _ = run_leaf(leaf, rig)
+            if kind == "drag" and leaf.last_plan is not None:
+                reached = leaf.last_plan.drag_distance_m
             covs.append(w.mesh_coverage())
             statuses.append(f"{status.name} {res.reason}".strip())
         finally:

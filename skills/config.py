@@ -106,15 +106,17 @@ class PickDragConfig:
 
 @dataclass(frozen=True)
 class FoldConfig:
-    """Two pick & places at once; lift 0.25 m as Cloth Funnels' fold."""
+    """Two pick & places at once, each held edge carried on a half circle about the fold line."""
 
     grasp: GraspMotionConfig = field(default_factory=GraspMotionConfig)
-    lift_height_m: float = 0.20
-    place_height_m: float = 0.03
-    arc_fraction: float = 0.5  # peak of the carry arc at this fraction of the pick -> place path
+    place_height_m: float = 0.02
+    arc_radius_fraction: float = 0.75  # of half the pick -> place distance (0.6-1.0 measured: the crease creeps toward the places as it grows)
+    arc_angles_deg: tuple[float, ...] = (30.0, 90.0, 150.0)  # via points on the half circle
 
     def __post_init__(self):
-        _require_positive(self, "lift_height_m", "place_height_m", "arc_fraction")
+        _require_positive(self, "place_height_m", "arc_radius_fraction")
+        if not all(0 < a < 180 for a in self.arc_angles_deg) or list(self.arc_angles_deg) != sorted(self.arc_angles_deg):
+            raise ConfigError(f"FoldConfig.arc_angles_deg must increase within (0, 180), got {self.arc_angles_deg}")
 
 
 __all__ = [

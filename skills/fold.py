@@ -38,24 +38,23 @@ def plan_fold(motion: MotionPlanner, inputs: SkillInputs, cfg: FoldConfig = Fold
     place = {arm: Pose(places[i], rot[arm]) for arm, i in which.items()}
     got = approach_and_grasp(motion, inputs.q_start_rad, pick, cfg.grasp)
 
-    # The held edge travels an arc over the fold line: up, over at the arc's peak, then down onto
-    # the place point, so the folded half turns over instead of being dragged.
-    def waypoint(arm, frac, z):
-        p = pick[arm].position_m + frac * (place[arm].position_m - pick[arm].position_m)
-        return Pose([p[0], p[1], z], rot[arm])
-    span = max(float(np.linalg.norm(place[a].position_m[:2] - pick[a].position_m[:2])) for a in ARMS)
-    peak_z = max(cfg.lift_height_m, 0.5 * span)
-    f = cfg.arc_fraction
-    steps = [{a: waypoint(a, 0.0, 0.5 * peak_z) for a in ARMS},
-             {a: waypoint(a, f, peak_z) for a in ARMS},
-             {a: waypoint(a, 1.0, 0.5 * peak_z) for a in ARMS},
-             dict(place)]
-    q_up, q_peak, q_over, q_down = motion.chain(got.q_end_rad, steps)
-    done = release_and_retreat(motion, q_down, ARMS, inputs.q_start_rad, cfg.grasp)
+    # The held edge travels a half circle about the fold line (centred between pick and place) so
+    # the folded half turns over without being pulled: a path farther from the crease than the
+    # half's own length drags the crease, and the half that should stay, along with it.
+    def on_arc(arm, angle_rad):
+        p0, p1 = pick[arm].position_m, place[arm].position_m
+        centre, half = 0.5 * (p0 + p1), 0.5 * (p1 - p0)
+        r = cfg.arc_radius_fraction
+        pos = centre - np.cos(angle_rad) * r * half
+        pos[2] = max(r * np.linalg.norm(half[:2]) * np.sin(angle_rad), cfg.place_height_m)
+        return Pose(pos, rot[arm])
+    steps = [{a: on_arc(a, ang) for a in ARMS} for ang in np.deg2rad(cfg.arc_angles_deg)] + [dict(place)]
+    q_arc = motion.chain(got.q_end_rad, steps)
+    done = release_and_retreat(motion, q_arc[-1], ARMS, inputs.q_start_rad, cfg.grasp)
     phases = got.phases + [
-        move(motion, got.q_end_rad, [q_up], "lift"),
+        move(motion, got.q_end_rad, [q_arc[0]], "lift"),
         CheckHolding(ARMS),
-        move(motion, q_up, [q_peak, q_over, q_down], "fold over"),
+        move(motion, q_arc[0], q_arc[1:], "fold over"),
     ] + done.phases
     return FoldPlan(phases, {a: pick[a].position_m for a in ARMS}, {a: place[a].position_m for a in ARMS})
 

@@ -20,9 +20,10 @@ class GraspGeometryConfig:
 
     depth_window_px: int = 2  # median over a (2k+1)^2 window: depth at cloth edges is speckled
     # Pinch point this far below the seen surface; negative = above it. Aiming just above the top
-    # layer pinches that layer alone: lower, a crumpled pile is caught several layers deep and the
-    # lifted cloth hangs as a bundle (fling coverage 0.12 -> 0.12 vs 0.12 -> 0.39 measured).
-    grasp_depth_m: float = -0.008
+    # layer pinches that layer alone: 4 mm below it, a crumpled pile is caught several layers deep
+    # and the lifted towel hangs as a bundle (fling, seed 0: coverage 0.12 -> 0.12 at +4 mm,
+    # -> 0.39 at -8 mm; -4 mm and -8 mm measured alike on seeds 0-2).
+    grasp_depth_m: float = -0.004
     min_tool_height_m: float = 0.004  # never drive the pinch point into the table
     extreme_inset_px: float = 3.0  # mask extremes sit on the edge: step inward so the pads catch cloth
     line_step_px: float = 0.5

@@ -10,7 +10,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from kinematics.errors import UnreachablePose
-from kinematics.pose import Pose
+from kinematics.pose import Pose, rot_y
 from skills.backend import ARMS
 from skills.errors import ClearanceRefused
 
@@ -20,7 +20,8 @@ ToolTargets = Mapping[str, Pose]  # arm -> tool pose; arms left out keep their j
 class MotionPlanner:
     """Wraps the injected ``dual_arm``, ``ik``, ``planner`` and ``clearance`` objects."""
 
-    def __init__(self, dual_arm, ik, planner, clearance):
+    def __init__(self, dual_arm, ik, planner, clearance, lean_fallback_rad: Sequence[float] = (0.2, 0.4)):
+        self.lean_fallback_rad = tuple(lean_fallback_rad)
         self.dual_arm = dual_arm
         self.ik = ik
         self.planner = planner
@@ -33,10 +34,21 @@ class MotionPlanner:
         for arm, pose in targets.items():
             sl = self.dual_arm.arm_slice(arm)
             result = self.ik.solve(arm, pose, q[sl])
+            for lean in self.lean_fallback_rad if not result.success else ():
+                # Near its base a straight-down tool runs out of J4; leaning it toward the base
+                # (about the base y axis) brings those points back in reach.
+                retry = self.ik.solve(arm, self._leaned(arm, pose, lean), q[sl])
+                if retry.success:
+                    result = retry
+                    break
             if not result.success:
                 raise UnreachablePose(arm, pose.position_m, result.position_error_m, result.reason)
             q[sl] = result.q_rad
         return q
+
+    def _leaned(self, arm: str, pose: Pose, lean_rad: float) -> Pose:
+        r_wb = self.dual_arm.base_pose(arm).rotation
+        return Pose(pose.position_m, r_wb @ rot_y(lean_rad) @ r_wb.T @ pose.rotation)
 
     def chain(self, q_start_rad: np.ndarray, steps: Sequence[ToolTargets]) -> list[np.ndarray]:
         """Joint waypoints for successive tool targets, each solve seeded by the previous one so
