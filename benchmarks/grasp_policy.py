@@ -130,6 +130,18 @@ def summarise(out: Path, trials: list[Trial]) -> str:
         mesh = np.array([r["mesh_coverage_final"] for r in rs])
         rows.append(f"| {fabric} | {policy} | {len(rs)} (seeds {sorted(r['seed'] for r in rs)}) | {init.mean():.3f} | "
                     f"{final.mean():.3f} ± {final.std():.3f} | {mesh.mean():.3f} |")
+    rows.append("")
+    rows.append("Paired on the seeds both policies finished (same initial states):")
+    for fabric in sorted({f for f, _ in by}):
+        runs = {p: {r["seed"]: r for r in by.get((fabric, p), [])} for p in POLICIES}
+        common = sorted(set(runs["geometric"]) & set(runs["learned"]))
+        if not common:
+            rows.append(f"- {fabric}: no seed finished by both policies")
+            continue
+        g = np.array([runs["geometric"][s]["coverage_final"] for s in common])
+        lrn = np.array([runs["learned"][s]["coverage_final"] for s in common])
+        rows.append(f"- {fabric}: {len(common)} seeds {common}: geometric {g.mean():.3f}, learned {lrn.mean():.3f} "
+                    f"(learned - geometric {np.mean(lrn - g):+.3f}, learned better on {int(np.sum(lrn > g))})")
     return "\n".join(rows)
 
 

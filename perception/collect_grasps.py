@@ -162,6 +162,8 @@ class CollectConfig:
     inits: tuple[str, ...] = ("crumpled", "mild")
 
     def __post_init__(self):
+        if not self.inits:
+            raise ConfigError("--inits needs at least one initial state")
         if self.workers < 1 or self.samples < 1 or self.steps < 1:
             raise ConfigError("--workers, --samples and --steps must be >= 1")
         if not 0.0 <= self.epsilon <= 1.0:
@@ -292,13 +294,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--weights", type=Path, default=None, help="value net for epsilon-greedy actions (default: random)")
     p.add_argument("--epsilon", type=float, default=0.5, help="random-action probability with --weights")
     p.add_argument("--time-limit-s", type=float, default=3600.0, help="stop starting episodes after this")
+    p.add_argument("--inits", nargs="+", choices=("crumpled", "mild", "tucked_sleeve", "flat"),
+                   default=["crumpled", "mild"], help="initial states, cycled over episodes")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     try:
-        cfg = CollectConfig(a.out, a.workers, a.samples, a.steps, a.epsilon, a.weights, a.time_limit_s)
+        cfg = CollectConfig(a.out, a.workers, a.samples, a.steps, a.epsilon, a.weights, a.time_limit_s,
+                            tuple(a.inits))
         if cfg.weights is not None:
             _scorer_from(cfg.weights)  # fail now, not in every worker
     except FabricFoldError as e:

@@ -7,6 +7,12 @@ mirrored view shows the mirrored cloth under the same action, with the same cove
 Whole episodes are held out for validation, and the report compares the validation MSE with
 predicting the training mean (a net that learned nothing scores the same). Training runs in bf16
 autocast on the CPU; the validation pass is fp32.
+
+Target = the stored reward (Δcoverage / flat coverage) minus ``failure_penalty`` when the skill
+did not succeed (refused plan, missed grasp). Without it a missed grasp (Δcoverage 0) outranks
+every action that moved the cloth and lost coverage, and random data from this dry-run is mostly
+such actions: the greedy policy would learn to aim for misses. ``--failure-penalty 0`` trains on
+the plain reward.
 """
 from __future__ import annotations
 
@@ -37,10 +43,13 @@ class TrainConfig:
     threads: int = 2
     seed: int = 0
     mirror: bool = True
+    failure_penalty: float = 0.05
 
     def __post_init__(self):
         if self.epochs < 1 or self.batch < 1 or self.lr <= 0 or self.max_minutes <= 0 or self.threads < 1:
             raise ConfigError("epochs, batch, threads >= 1 and lr, max_minutes > 0 required")
+        if self.failure_penalty < 0:
+            raise ConfigError(f"failure_penalty must be >= 0, got {self.failure_penalty}")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ConfigError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
 
@@ -53,14 +62,20 @@ class Batch:
     rewards: torch.Tensor  # (B,)
 
 
-def make_batch(samples: list[GraspSample], mirror_rows: np.ndarray | None = None) -> Batch:
+def target(sample: GraspSample, failure_penalty: float = 0.0) -> float:
+    return float(sample.reward) - (0.0 if sample.skill_success else failure_penalty)
+
+
+def make_batch(samples: list[GraspSample], mirror_rows: np.ndarray | None = None,
+               failure_penalty: float = 0.0) -> Batch:
     views = np.stack([view_to_float(s.view) for s in samples])
     xy = np.array([[s.x_px, s.y_px] for s in samples], dtype=np.int64)
     if mirror_rows is not None and mirror_rows.any():
         views[mirror_rows] = views[mirror_rows][:, :, ::-1, :]
         xy[mirror_rows, 1] = views.shape[2] - 1 - xy[mirror_rows, 1]
     return Batch(torch.from_numpy(np.ascontiguousarray(views)), tuple(s.primitive for s in samples),
-                 torch.from_numpy(xy), torch.tensor([s.reward for s in samples], dtype=torch.float32))
+                 torch.from_numpy(xy), torch.tensor([target(s, failure_penalty) for s in samples],
+                                                    dtype=torch.float32))
 
 
 def executed_pixel_values(net: GraspValueNet, batch: Batch) -> torch.Tensor:
@@ -93,13 +108,14 @@ def split_by_episode(samples: tuple[GraspSample, ...], val_fraction: float, seed
 
 
 @torch.no_grad()
-def evaluate_mse(net: GraspValueNet, samples: list[GraspSample], batch: int = 64) -> float:
+def evaluate_mse(net: GraspValueNet, samples: list[GraspSample], batch: int = 64,
+                 failure_penalty: float = 0.0) -> float:
     if not samples:
         return float("nan")
     net.eval()
     se = 0.0
     for i in range(0, len(samples), batch):
-        b = make_batch(samples[i:i + batch])
+        b = make_batch(samples[i:i + batch], failure_penalty=failure_penalty)
         se += float(torch.sum((executed_pixel_values(net, b).float() - b.rewards) ** 2))
     return se / len(samples)
 
@@ -117,7 +133,8 @@ class TrainReport:
 
 
 def train(samples: tuple[GraspSample, ...], cfg: TrainConfig, net_cfg: ValueNetConfig | None = None,
-          net: GraspValueNet | None = None, progress=None) -> tuple[GraspValueNet, TrainReport]:
+          net: GraspValueNet | None = None, progress_factory=None) -> tuple[GraspValueNet, TrainReport]:
+    """``progress_factory(total_samples)`` -> an object with ``update(n, postfix=...)`` (optional)."""
     if not samples:
         raise PerceptionError("no samples to train on")
     torch.manual_seed(cfg.seed)
@@ -127,6 +144,7 @@ def train(samples: tuple[GraspSample, ...], cfg: TrainConfig, net_cfg: ValueNetC
     if not train_s:
         raise PerceptionError("every episode went to validation; lower val_fraction or collect more")
     net = net or GraspValueNet(net_cfg)
+    progress = progress_factory(cfg.epochs * len(train_s)) if progress_factory is not None else None
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     t0 = time.perf_counter()
     seen, epochs_run, last = 0, 0, float("nan")
@@ -137,7 +155,7 @@ def train(samples: tuple[GraspSample, ...], cfg: TrainConfig, net_cfg: ValueNetC
         for i in range(0, len(order), cfg.batch):
             chunk = [train_s[j] for j in order[i:i + cfg.batch]]
             mirror = rng.random(len(chunk)) < 0.5 if cfg.mirror else None
-            b = make_batch(chunk, mirror)
+            b = make_batch(chunk, mirror, cfg.failure_penalty)
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
                 loss = executed_pixel_loss(net, b)
             opt.zero_grad()
@@ -151,10 +169,11 @@ def train(samples: tuple[GraspSample, ...], cfg: TrainConfig, net_cfg: ValueNetC
         epochs_run, last = epoch + 1, total / max(n, 1)
         if time.perf_counter() - t0 > cfg.max_minutes * 60:
             break
-    mean = float(np.mean([s.reward for s in train_s]))
-    base = float(np.mean([(s.reward - mean) ** 2 for s in val_s])) if val_s else float("nan")
-    report = TrainReport(len(train_s), len(val_s), epochs_run, seen, last, evaluate_mse(net, val_s), base,
-                         time.perf_counter() - t0)
+    fp = cfg.failure_penalty
+    mean = float(np.mean([target(s, fp) for s in train_s]))
+    base = float(np.mean([(target(s, fp) - mean) ** 2 for s in val_s])) if val_s else float("nan")
+    report = TrainReport(len(train_s), len(val_s), epochs_run, seen, last, evaluate_mse(net, val_s, failure_penalty=fp),
+                         base, time.perf_counter() - t0)
     return net.eval(), report
 
 
@@ -174,6 +193,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--init-keypoints", type=Path, default=None,
                    help="start the shared feature extractor from the keypoint UNet's weights")
     p.add_argument("--fp32", action="store_true", help="train without bf16 autocast")
+    p.add_argument("--failure-penalty", type=float, default=d.failure_penalty,
+                   help="subtracted from the reward of actions whose skill failed")
+    p.add_argument("--val-fraction", type=float, default=d.val_fraction, help="episodes held out for validation")
     return p
 
 
@@ -183,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     try:
         cfg = TrainConfig(epochs=a.epochs, batch=a.batch, lr=a.lr, max_minutes=a.max_minutes, threads=a.threads,
-                          bf16=not a.fp32)
+                          bf16=not a.fp32, failure_penalty=a.failure_penalty, val_fraction=a.val_fraction)
         contents = load_replay(a.replay)
         samples = contents.samples
         if not samples:
@@ -194,8 +216,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{len(samples)} samples ({contents.truncated_lines} truncated lines skipped) from "
               f"{len({s.episode for s in samples})} episodes; "
               + ", ".join(f"{p}: {sum(s.primitive == p for s in samples)}" for p in net.heads))
-        bar = Progress(cfg.epochs * len(samples), label="train_grasp")
-        net, report = train(samples, cfg, net=net, progress=bar)
+        net, report = train(samples, cfg, net=net, progress_factory=lambda n: Progress(n, label="train_grasp"))
     except FabricFoldError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -138,3 +138,12 @@ def test_mirroring_moves_the_executed_pixel_with_the_view():
         assert int(b.xy[i, 1]) == y
         assert torch.equal(b.views[i, 0, y, s.x_px], torch.tensor(s.view[0, s.y_px, s.x_px] / 255.0,
                                                                  dtype=torch.float32))
+
+
+def test_failed_skills_are_penalised_in_the_target_only():
+    ok, failed = _synthetic_samples(2)
+    failed = GraspSample(**{**failed.__dict__, "skill_success": False, "reward": 0.0})
+    b = make_batch([ok, failed], failure_penalty=0.05)
+    assert b.rewards.tolist() == pytest.approx([ok.reward, -0.05])
+    with pytest.raises(ConfigError):
+        TrainConfig(failure_penalty=-1.0)
