@@ -52,6 +52,24 @@ class StretchLog:
     stop_reason: str = ""
 
 
+def _swing_targets(motion: MotionPlanner, width_m: float, cfg: FlingConfig) -> list[dict[str, Pose]]:
+    """Tool goals of the high part: up at the start, forward, halfway down, back low."""
+    fwd, y0, h = cfg.forward_y_sign, cfg.start_y_m, cfg.fling_height_m
+    tilt = _tilt_for(h, cfg)
+    mid_z = 0.5 * (h + cfg.release_height_m)
+    return [_line_targets(motion, width_m, y0, h, tilt, cfg.center_x_m),
+            _line_targets(motion, width_m, y0 + fwd * cfg.swing_forward_m, h, tilt, cfg.center_x_m),
+            # A stop halfway down keeps the grippers apart: one joint-space move from the front to
+            # the release point pulls them ~12 cm together each and the clearance check refuses it.
+            _line_targets(motion, width_m, y0, mid_z, _tilt_for(mid_z, cfg), cfg.center_x_m),
+            _line_targets(motion, width_m, y0 - fwd * cfg.swing_back_m, cfg.release_height_m, 0.0, cfg.center_x_m)]
+
+
+def _swing_waypoints(motion: MotionPlanner, q_now: np.ndarray, width_m: float, cfg: FlingConfig) -> list:
+    """Joint waypoints (IK) of the high part; raises ``UnreachablePose`` if any is out of reach."""
+    return motion.chain(q_now, _swing_targets(motion, width_m, cfg))
+
+
 def plan_swing(motion: MotionPlanner, q_now: np.ndarray, width_m: float, q_home: np.ndarray,
                cfg: FlingConfig) -> list:
     """From the stretched pose: lift clear, swing forward, back while lowering, release, retreat.
@@ -61,23 +79,14 @@ def plan_swing(motion: MotionPlanner, q_now: np.ndarray, width_m: float, q_home:
     joint limits allow (``skills.tool_lines``): a joint-space move would pull the grippers ~12 cm
     together halfway down and slacken the cloth.
     """
-    fwd = cfg.forward_y_sign
-    y0, h = cfg.start_y_m, cfg.fling_height_m
-    tilt = _tilt_for(h, cfg)
-    high = _line_targets(motion, width_m, y0, h, tilt, cfg.center_x_m)
-    forward = _line_targets(motion, width_m, y0 + fwd * cfg.swing_forward_m, h, tilt, cfg.center_x_m)
-    low = _line_targets(motion, width_m, y0 - fwd * cfg.swing_back_m, cfg.release_height_m, 0.0, cfg.center_x_m)
-    (q_high,) = motion.chain(q_now, [high])
     if cfg.swing_straight:
+        high, forward, _, low = _swing_targets(motion, width_m, cfg)
+        (q_high,) = motion.chain(q_now, [high])
         vel, acc = _joint_limits(motion)
         swing = Move(tool_lines(motion, q_high, [forward, low], vel, acc, cfg.swing_knot_spacing_m), "swing")
         motion.check_clearance(swing.trajectory)
     else:
-        # A stop halfway down keeps the grippers apart: one joint-space move from the front to the
-        # release point pulls them ~12 cm together each and the clearance check refuses it.
-        mid_z = 0.5 * (h + cfg.release_height_m)
-        mid = _line_targets(motion, width_m, y0, mid_z, _tilt_for(mid_z, cfg), cfg.center_x_m)
-        q_fwd, q_mid, q_low = motion.chain(q_high, [forward, mid, low])
+        q_high, q_fwd, q_mid, q_low = _swing_waypoints(motion, q_now, width_m, cfg)
         swing = move(motion, q_high, [q_fwd, q_mid, q_low], "swing")
     q_low = swing.trajectory.positions_at(swing.trajectory.duration_s)
     phases = [move(motion, q_now, [q_high], "lift clear of table"),
@@ -173,9 +182,10 @@ def plan_fling(motion: MotionPlanner, inputs: SkillInputs, cfg: FlingConfig = Fl
     stretch_start = _line_targets(motion, width0, cfg.start_y_m, cfg.lift_height_m,
                                   _tilt_for(cfg.lift_height_m, cfg), cfg.center_x_m)
     q_lift, q_stretch = motion.chain(got.q_end_rad, [lifted, stretch_start])
-    # Validate the high part now (at the starting width) so an unreachable fling fails before
-    # any motion; it is re-planned from the real stretched pose after the stretch.
-    plan_swing(motion, q_stretch, width0, inputs.q_start_rad, cfg)
+    # Check the high part's reach now (IK at the starting width) so an unreachable fling fails
+    # before any motion; its trajectories, clearance-checked, are planned from the real stretched
+    # pose after the stretch (checking them twice would double the planning time).
+    _swing_waypoints(motion, q_stretch, width0, cfg)
 
     stretch = StretchUntilTaut(motion, cfg, width0, cfg.start_y_m, cfg.lift_height_m, log=log)
 
