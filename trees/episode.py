@@ -156,25 +156,12 @@ class RecordAttempt(py_trees.decorators.Decorator):
             return Status.RUNNING
         attempt = _get(self.bb, ATTEMPT_KEY, None)
         result = _get(self.bb, SKILL_RESULT_KEY, None)
-        in_row = _get(self.bb, FAILURES_IN_ROW_KEY, 0)
         ran = attempt is not None and result is not None
         success = status == Status.SUCCESS and (not ran or bool(result.success))
-        executed = False
+        executed = ran and float(result.duration_s) > 0.0
         if ran:
-            executed = float(result.duration_s) > 0.0
-            if executed:
-                self.bb.set(ACTIONS_KEY, _get(self.bb, ACTIONS_KEY, 0) + 1)
-            if self.candidate_fallback:
-                refused = () if executed else _get(self.bb, REFUSED_KEY, ()) + ((attempt.primitive, attempt.params),)
-                self.bb.set(REFUSED_KEY, refused)
-            log = _get(self.bb, ACTION_LOG_KEY, ())
             reason = "" if success else (result.reason or f"{attempt.primitive} failed")
-            record = ActionRecord(index=len(log) + 1, executed=executed, phase=attempt.phase, primitive=attempt.primitive,
-                                  params=attempt.params, label=attempt.label,
-                                  coverage_before=_get(self.bb, OBS_COVERAGE_KEY, None),
-                                  observation_index=_get(self.bb, OBS_COUNT_KEY, 0), success=success,
-                                  reason=reason, duration_s=float(result.duration_s), time_s=self._now())
-            self.bb.set(ACTION_LOG_KEY, log + (record,))
+            self._log(attempt, result, success, executed, reason)
         else:
             reason = "" if success else (_get(self.bb, FAILURE_REASON_KEY, "") or "the attempt could not start")
         if success:
@@ -185,11 +172,24 @@ class RecordAttempt(py_trees.decorators.Decorator):
         left = self._candidates_left() if self.candidate_fallback else 0
         self.bb.set(FALLBACK_KEY, left > 0)
         if not (ran and not executed and left > 0):
-            self.bb.set(FAILURES_IN_ROW_KEY, in_row + 1)
+            self.bb.set(FAILURES_IN_ROW_KEY, _get(self.bb, FAILURES_IN_ROW_KEY, 0) + 1)
         self.bb.set(FAILURE_REASON_KEY, reason)
         self.feedback_message = f"attempt failed: {reason}"
         return Status.SUCCESS if self.swallow_failure else Status.FAILURE
 
+    def _log(self, attempt: AttemptSpec, result, success: bool, executed: bool, reason: str) -> None:
+        if executed:
+            self.bb.set(ACTIONS_KEY, _get(self.bb, ACTIONS_KEY, 0) + 1)
+        if self.candidate_fallback:
+            refused = _get(self.bb, REFUSED_KEY, ()) + ((attempt.primitive, attempt.params),)
+            self.bb.set(REFUSED_KEY, () if executed else refused)
+        log = _get(self.bb, ACTION_LOG_KEY, ())
+        record = ActionRecord(index=len(log) + 1, executed=executed, phase=attempt.phase,
+                              primitive=attempt.primitive, params=attempt.params, label=attempt.label,
+                              coverage_before=_get(self.bb, OBS_COVERAGE_KEY, None),
+                              observation_index=_get(self.bb, OBS_COUNT_KEY, 0), success=success,
+                              reason=reason, duration_s=float(result.duration_s), time_s=self._now())
+        self.bb.set(ACTION_LOG_KEY, log + (record,))
 
     def _candidates_left(self) -> int:
         if not (self.bb.exists(CANDIDATES_KEY) and self.bb.exists(CANDIDATE_INDEX_KEY)):

@@ -18,11 +18,13 @@ FALLBACK_KEY = "/unfold/fallback"               # bool, the last attempt failed:
 SKIPPED_KEY = "/unfold/skipped"                 # int, candidates ChooseGrasps dropped as already refused
 REFUSED_KEY = "/unfold/refused"                 # tuple[(primitive, params)], refused since the cloth last moved
 
-ACTIONS_KEY = "/episode/actions"                # int, skill attempts so far (the paper's 20-action bound)
+ACTIONS_KEY = "/episode/actions"                # int, executed actions so far (the paper's 20-action bound)
 FAILURES_IN_ROW_KEY = "/episode/failures_in_row"  # int, consecutive failed attempts
 FAILURE_REASON_KEY = "/episode/failure_reason"  # str, why the episode ended in FAILURE ("" otherwise)
-ACTION_LOG_KEY = "/episode/action_log"          # tuple[trees.attempt.ActionRecord, ...]
+ACTION_LOG_KEY = "/episode/action_log"          # tuple[trees.episode.ActionRecord, ...], every attempt
 FOLDED_KEY = "/episode/folded"                  # bool, the whole fold sequence completed
+
+ATTEMPT_KEY = "/attempt/current"                # trees.episode.AttemptSpec of the attempt being run
 
 # One parameter key per skill leaf: trees write skills.params types here, the leaves read them.
 PARAMS_KEYS = {
@@ -34,9 +36,7 @@ PARAMS_KEYS = {
 
 __all__ = [
     "OBS_FRAME_KEY", "OBS_MASK_KEY", "SKILL_RESULT_KEY", "OBS_COVERAGE_KEY", "OBS_KEYPOINTS_KEY",
-    "OBS_COUNT_KEY", "PRIMITIVE_KEY", "CANDIDATES_KEY", "CANDIDATE_INDEX_KEY", "FALLBACK_KEY", "REFUSED_KEY", "SKIPPED_KEY", "ACTIONS_KEY",
-    "FAILURES_IN_ROW_KEY", "FAILURE_REASON_KEY", "ACTION_LOG_KEY", "FOLDED_KEY", "PARAMS_KEYS",
+    "OBS_COUNT_KEY", "PRIMITIVE_KEY", "CANDIDATES_KEY", "CANDIDATE_INDEX_KEY", "FALLBACK_KEY", "REFUSED_KEY",
+    "SKIPPED_KEY", "ACTIONS_KEY", "FAILURES_IN_ROW_KEY", "FAILURE_REASON_KEY", "ACTION_LOG_KEY", "FOLDED_KEY",
+    "ATTEMPT_KEY", "PARAMS_KEYS",
 ]
-
-ATTEMPT_KEY = "/attempt/current"                # trees.episode.AttemptSpec of the attempt being run
-__all__.append("ATTEMPT_KEY")
