@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from kinematics.errors import ConfigError, MissingWeights
+from kinematics.errors import ConfigError, FabricFoldError, MissingWeights
 from trees.deps import PerceptionKit, default_perception
 
 
@@ -12,6 +12,18 @@ def _check(path: Path, what: str) -> None:
     if not Path(path).is_file():
         raise MissingWeights(f"{what} weights file {str(path)!r} does not exist (train the net first, "
                              f"or leave the option out to use the geometric baseline)")
+
+
+def _load(loader, path: Path, what: str):
+    """Calls a perception loader; a file it cannot read becomes one ConfigError line (the CLI's
+    contract) instead of a deserialiser traceback."""
+    try:
+        return loader(path)
+    except FabricFoldError:
+        raise
+    except Exception as e:  # noqa: BLE001 - torch/pickle raise many unrelated types for a bad file
+        first = (str(e).strip().splitlines() or [""])[0][:160]
+        raise ConfigError(f"could not load {what} weights {str(path)!r}: {type(e).__name__}: {first}") from e
 
 
 def perception_for(keypoint_weights: Path | None, grasp_weights: Path | None) -> PerceptionKit:
@@ -24,12 +36,14 @@ def perception_for(keypoint_weights: Path | None, grasp_weights: Path | None) ->
             from perception.keypoints.learned import LearnedKeypointDetector
         except ImportError as e:
             raise ConfigError(f"a learned keypoint detector is not available in this build ({e})") from e
-        kit = PerceptionKit(kit.masker, LearnedKeypointDetector.from_weights(keypoint_weights), kit.grasp_policy)
+        kit = PerceptionKit(kit.masker, _load(LearnedKeypointDetector.from_weights, keypoint_weights,
+                                                 "keypoint detector"), kit.grasp_policy)
     if grasp_weights is not None:
         _check(grasp_weights, "grasp policy")
         try:
-            from perception.grasping.learned import LearnedGraspPolicy
+            from perception.grasping.learned import ValueMapPolicy
         except ImportError as e:
             raise ConfigError(f"a learned grasp policy is not available in this build ({e})") from e
-        kit = PerceptionKit(kit.masker, kit.detector, LearnedGraspPolicy.from_weights(grasp_weights))
+        kit = PerceptionKit(kit.masker, kit.detector,
+                            _load(ValueMapPolicy.from_weights, grasp_weights, "grasp policy"))
     return kit

@@ -63,3 +63,18 @@ def test_s2_override_reaches_the_tree(tmp_path):
     out = tmp_path / "o"
     assert main(["--tree", "unfold", "--dump-only", "--s2", "0.9", "--s1", "0.5", "--out", str(out)]) == 0
     assert "unfolded? (coverage > 0.9, keypoints)" in (out / "tree.txt").read_text()
+
+
+def test_missing_grasp_weights_file_exit_2(capsys, tmp_path):
+    missing = tmp_path / "grasp.pt"
+    assert main(["--grasp-weights", str(missing), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(missing) in err
+
+
+def test_corrupt_weights_file_is_one_line_exit_2(capsys, tmp_path):
+    bad = tmp_path / "keypoints.pt"
+    bad.write_bytes(b"not a checkpoint")
+    rc = main(["--keypoint-weights", str(bad), "--dump-only", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and err.startswith("error: ")
