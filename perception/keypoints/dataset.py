@@ -157,12 +157,15 @@ def read_coco(path: Path) -> list[KeypointSample]:
 def split_by_group(samples: list[KeypointSample], val_fraction: float = 0.2,
                    rng: np.random.Generator | None = None) -> tuple[list[KeypointSample], list[KeypointSample]]:
     """Train/validation split that keeps every group (the rotations of one cloth state) together,
-    so the validation images show cloth states the net never saw."""
+    so the validation images show cloth states the net never saw; stratified by fabric."""
     if not 0 < val_fraction < 1:
         raise ConfigError(f"val_fraction must be in (0, 1), got {val_fraction}")
     rng = rng or np.random.default_rng(0)
-    groups = sorted({s.group for s in samples})
-    rng.shuffle(groups)
-    n_val = max(1, int(round(val_fraction * len(groups)))) if len(groups) > 1 else 0
-    val_groups = set(groups[:n_val])
+    val_groups = set()
+    # per fabric, so both garments (whose groups hold 10 vs 36 rotations) get the same fraction
+    for fabric in sorted({s.fabric for s in samples}):
+        groups = sorted({s.group for s in samples if s.fabric == fabric})
+        rng.shuffle(groups)
+        n_val = max(1, int(round(val_fraction * len(groups)))) if len(groups) > 1 else 0
+        val_groups.update(groups[:n_val])
     return [s for s in samples if s.group not in val_groups], [s for s in samples if s.group in val_groups]
