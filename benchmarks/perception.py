@@ -52,11 +52,10 @@ def _world(kind: str):
 
 
 def _state(world, name: str, seed: int) -> float:
-    from sim.states import StateGenerator
+    """Put the world in the simulator's seeded state (disk-cached by ``sim.states``); its mesh coverage."""
+    from sim.states import InitialStates
 
-    nodes, _ = StateGenerator().generate(world, name, seed)
-    world.set_cloth_state(nodes)
-    world.step_physics(1)  # the renderer shows soft bodies as of the last physics step
+    InitialStates().apply(world, name, seed)  # ends with physics steps, so the renderer is up to date
     return world.mesh_coverage()
 
 
