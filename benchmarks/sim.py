@@ -68,6 +68,7 @@ class EpisodeResult:
     nodes: int
     sim_s: float
     wall_s: float
+    cpu_s: float  # this process's CPU time: less sensitive than wall time to other users' load
     physics_steps: int
     coverage_after_fling: float
     coverage_final: float
@@ -92,7 +93,7 @@ def scripted_episode(config: WorldConfig, label: str = "default", early_settle: 
                 pass
 
         w.settle(1.0)
-        t_wall, t_sim, steps0 = time.perf_counter(), w.time_s(), w.n_physics_steps
+        t_wall, t_cpu, t_sim, steps0 = time.perf_counter(), time.process_time(), w.time_s(), w.n_physics_steps
         kp = w.keypoint_positions_m()
         pl, pr = kp[kp_left], kp[kp_right]
         arms.move({"left": pl + [0, 0, 0.08], "right": pr + [0, 0, 0.08]})
@@ -129,12 +130,12 @@ def scripted_episode(config: WorldConfig, label: str = "default", early_settle: 
         if problem:
             raise ClothUnstable(f"{kind} episode ended with {problem}")
         return EpisodeResult(kind, label, w.garment.n_nodes, w.time_s() - t_sim, time.perf_counter() - t_wall,
-                             w.n_physics_steps - steps0, cov_fling, w.mesh_coverage())
+                             time.process_time() - t_cpu, w.n_physics_steps - steps0, cov_fling, w.mesh_coverage())
 
 
 def _print_episode(r: EpisodeResult) -> None:
     print(f"  {r.kind:6s} {r.label:28s} nodes {r.nodes:4d}  sim {r.sim_s:5.1f} s  wall {r.wall_s:6.1f} s  "
-          f"RTF {r.rtf:5.2f}  physics steps {r.physics_steps:5d}  coverage after fling {r.coverage_after_fling:.3f}"
+          f"RTF {r.rtf:5.2f} (sim/CPU {r.sim_s / r.cpu_s:5.2f})  physics steps {r.physics_steps:5d}  coverage after fling {r.coverage_after_fling:.3f}"
           f"  final {r.coverage_final:.3f}", flush=True)
 
 
