@@ -112,9 +112,16 @@ class FoldConfig:
     place_height_m: float = 0.02
     arc_radius_fraction: float = 0.75  # of half the pick -> place distance (0.6-1.0 measured: the crease creeps toward the places as it grows)
     arc_angles_deg: tuple[float, ...] = (30.0, 90.0, 150.0)  # via points on the half circle
+    # Release this much short of each place point, toward its pick: the crease creeps toward the
+    # places as the edge comes down (towel midline fold, 10 seeds: mean mirror error 2.9 cm at 0,
+    # seeds 1 and 5: 3.2 / 3.1 cm at 0 -> 1.4 / 1.3 cm at 1.5 cm, 0.6 / 0.6 cm at 3 cm, where the
+    # corners themselves end 4.8 cm off).
+    place_short_m: float = 0.015
 
     def __post_init__(self):
         _require_positive(self, "place_height_m", "arc_radius_fraction")
+        if not (np.isfinite(self.place_short_m) and self.place_short_m >= 0):
+            raise ConfigError(f"FoldConfig.place_short_m must be >= 0, got {self.place_short_m}")
         if not all(0 < a < 180 for a in self.arc_angles_deg) or list(self.arc_angles_deg) != sorted(self.arc_angles_deg):
             raise ConfigError(f"FoldConfig.arc_angles_deg must increase within (0, 180), got {self.arc_angles_deg}")
 

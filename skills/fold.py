@@ -35,7 +35,16 @@ def plan_fold(motion: MotionPlanner, inputs: SkillInputs, cfg: FoldConfig = Fold
     which = assign_arms(picks, {arm: da.base_pose(arm).position_m for arm in ARMS})
     rot = {arm: da.grasp_rotation(arm, 0.0) for arm in ARMS}
     pick = {arm: Pose(picks[i], rot[arm]) for arm, i in which.items()}
-    place = {arm: Pose(places[i], rot[arm]) for arm, i in which.items()}
+    place = {}
+    for arm, i in which.items():
+        # Release a little short of the place point: the crease creeps toward the places while
+        # the held edge comes down, which leaves the folded half that much too far out.
+        toward = picks[i][:2] - places[i][:2]
+        n = float(np.linalg.norm(toward))
+        shift = np.zeros(3)
+        if n > 1e-9:
+            shift[:2] = toward / n * min(cfg.place_short_m, 0.5 * n)
+        place[arm] = Pose(places[i] + shift, rot[arm])
     got = approach_and_grasp(motion, inputs.q_start_rad, pick, cfg.grasp)
 
     # The held edge travels a half circle about the fold line (centred between pick and place) so

@@ -33,13 +33,13 @@ def test_fling_of_a_crumpled_towel_by_adjacent_corners_spreads_it_and_tracks_the
 
 
 def test_fold_of_a_flat_towel_along_its_midline_mirrors_the_halves():
-    # Mean vertex-to-mirror distance within 3 cm; the worst vertices sit ~3-3.5 cm off (the crease
-    # creeps ~1.5 cm toward the places), so the tail bound is looser.
+    # 90 % of the folded half's vertices within 3 cm of their mirror partners; the worst few (at
+    # the pinched corners) sit ~3.5 cm off, so the bound is on the 90th percentile.
     for seed in (0, 1):
         t = fold_trial(seed)
         assert t.status == "SUCCESS", t
-        assert t.mean_error_m <= 0.03, t
-        assert t.p90_error_m <= 0.04, t
+        assert t.mean_error_m <= 0.02, t
+        assert t.p90_error_m <= 0.03, t
 
 
 def test_pick_drag_on_a_tucked_sleeve_beats_pick_place_of_the_same_point():
