@@ -175,7 +175,8 @@ def test_fold_moves_both_arms_to_their_places(dual_arm, ik):
     put("/params/fold", FoldParams((px(0.24, -0.19), px(-0.24, -0.19)), (px(0.24, 0.19), px(-0.24, 0.19))))
     assert run(leaf) == Status.SUCCESS
     plan = leaf.last_plan
-    assert plan.pick_m["left"][0] < 0 and np.allclose(plan.place_m["left"][:2], [-0.24, 0.19], atol=2e-3)
+    # released place_short_m (1.5 cm) short of the place pixel, back toward the pick
+    assert plan.pick_m["left"][0] < 0 and np.allclose(plan.place_m["left"][:2], [-0.24, 0.175], atol=2e-3)
     fold_move = be.executed[3]
     end = fold_move.positions_at(fold_move.duration_s)
     for arm in ("left", "right"):
