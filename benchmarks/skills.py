@@ -95,9 +95,21 @@ def line_params(world, a_m, b_m) -> LineGraspParams:
     return LineGraspParams(tuple((pa + pb) / 2), float(np.arctan2(d[1], d[0])), float(np.linalg.norm(d)))
 
 
+def _valid_line_grasp(world, a_m, b_m, reach_m: float = 0.70, min_gap_m: float = 0.15) -> bool:
+    """The peers' validity mask for two-arm grasps: each point inside its own arm's reach disk
+    (left arm the point nearer its base) and the two far enough apart for the grippers."""
+    from skills.geometry import assign_arms
+    bases = {arm: world.dual_arm.base_pose(arm).position_m for arm in ("left", "right")}
+    pts = np.array([a_m, b_m], dtype=float)
+    which = assign_arms(pts, bases)
+    in_reach = all(np.linalg.norm(pts[i, :2] - bases[arm][:2]) <= reach_m for arm, i in which.items())
+    return in_reach and np.linalg.norm(pts[0, :2] - pts[1, :2]) >= min_gap_m
+
+
 def adjacent_corner_pair(world) -> tuple[str, str]:
-    """The adjacent towel corners that are best to grasp: both uncovered if possible (a corner
-    under another layer cannot be pinched from above), then the pair farthest apart."""
+    """The adjacent towel corners that are best to grasp: a valid two-arm grasp if any pair is,
+    both uncovered if possible (a corner under another layer cannot be pinched from above), then
+    the pair farthest apart."""
     kp = world.keypoint_positions_m()
     cam, frame = world.camera("overhead"), world.capture("overhead")
     names = ("corner1", "corner2", "corner3", "corner4")
@@ -108,7 +120,8 @@ def adjacent_corner_pair(world) -> tuple[str, str]:
             return False
         return abs(frame.depth_m[v, u] - cam.depth_of(kp[n][None])[0]) < 0.01
     pairs = [(names[i], names[(i + 1) % 4]) for i in range(4)]
-    return max(pairs, key=lambda p: (visible(p[0]) + visible(p[1]), np.linalg.norm(kp[p[0]] - kp[p[1]])))
+    return max(pairs, key=lambda p: (_valid_line_grasp(world, kp[p[0]], kp[p[1]]), visible(p[0]) + visible(p[1]),
+                                     np.linalg.norm(kp[p[0]] - kp[p[1]])))
 
 
 @dataclass(frozen=True)
