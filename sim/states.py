@@ -7,8 +7,11 @@
 - ``tucked_sleeve`` (T-shirt only): one proxy lifts the body's side, another drags a sleeve cuff
   under it, then the body is lowered; coverage >= ``tucked_min_coverage``.
 
-A state is a node array keyed by garment spec, cloth material, physics rate, state name and seed;
-generation is deterministic per key, so the cache only saves time.
+A state is a node array keyed by garment spec, cloth material, physics rate, state name and seed.
+Without self-collision (towel) generation in a fresh world is bit-reproducible, so the cache only
+saves time. With self-collision (T-shirt) pybullet is not: two fresh worlds gave nodes up to 10 cm
+apart for the same seed, so for T-shirts the cached copy (the first generation) is what makes a
+seed reproducible; share the cache directory between runs that must compare.
 """
 from __future__ import annotations
 
