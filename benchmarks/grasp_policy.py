@@ -5,10 +5,11 @@ the learned policy and of the geometric baseline on dry-run observations.
 
 ``--compare``: mean coverage after ``--actions`` actions on held-out seeds (0..N-1; collection
 uses seeds >= 1000), towel and T-shirt from the crumpled state. Both policies run through the same
-loop: observe, Eq. 3 / Eq. 4 primitive choice (``trees.policy.choose_primitive``, rng seeded by the
-trial seed), the policy's best-first candidates, the first whose skill moves the arms counts as the
-action (refused plans fall back to the next candidate, as the unfold tree does; if none moves,
-the action is spent). One JSON file per trial in ``--out``: rerunning resumes.
+loop, the unfold tree's rules: observe, Eq. 3 / Eq. 4 primitive choice
+(``trees.policy.choose_primitive``, rng seeded by the trial seed), the policy's best-first
+candidates; after a failed attempt (refused plan or missed grasp) the next untried candidate is
+used without a new draw; only attempts whose skill moved the arms count as actions, and at most
+``5 x --actions`` attempts are made. One JSON file per trial in ``--out``: rerunning resumes.
 """
 from __future__ import annotations
 
@@ -69,26 +70,32 @@ def run_trial(trial: Trial) -> dict:
         rng = np.random.default_rng(trial.seed)
         obs = actor.observe()
         curve, log, decide_s = [obs.coverage], [], []
-        for _ in range(trial.actions):
-            keypoints = kit.detector.detect(obs.frame, obs.mask, trial.fabric)
-            choice = choose_primitive(obs.coverage, keypoints, obs.frame.camera, pairs, rng, config.unfold.policy)
-            td = time.perf_counter()
-            cands = kit.grasp_policy.candidates(obs.frame, obs.mask, choice.primitive, keypoints=keypoints, k=5)
-            decide_s.append(time.perf_counter() - td)
-            entry = {"primitive": choice.primitive, "candidates": len(cands), "executed": False, "reason": ""}
-            lost = False
-            for i, action in enumerate(cands):
-                outcome, after = actor.execute(action, obs)
-                entry.update(tried=i + 1, success=outcome.success, reason=outcome.reason[:120])
-                if outcome.executed:
-                    entry["executed"] = True
-                    lost = after is None  # the cloth left the camera's view
-                    obs = obs if lost else after
+        pending, last_failed, attempts = [], False, 0
+        while len(curve) <= trial.actions and attempts < 5 * trial.actions:
+            attempts += 1
+            if not (last_failed and pending):
+                keypoints = kit.detector.detect(obs.frame, obs.mask, trial.fabric)
+                choice = choose_primitive(obs.coverage, keypoints, obs.frame.camera, pairs, rng, config.unfold.policy)
+                td = time.perf_counter()
+                pending = kit.grasp_policy.candidates(obs.frame, obs.mask, choice.primitive, keypoints=keypoints, k=5)
+                decide_s.append(time.perf_counter() - td)
+                if not pending:
+                    log.append({"primitive": choice.primitive, "executed": False, "reason": "no valid candidate"})
+                    last_failed = True
+                    continue
+            action = pending.pop(0)
+            outcome, after = actor.execute(action, obs)
+            log.append({"primitive": action.primitive, "executed": outcome.executed, "success": outcome.success,
+                        "reason": outcome.reason[:120], "coverage_after": outcome.coverage_after})
+            last_failed = not outcome.success
+            if outcome.executed:
+                if after is None:  # the cloth left the camera's view
+                    curve.append(0.0)
                     break
-            curve.append(0.0 if lost else obs.coverage)
-            log.append(entry)
-            if lost:
-                break
+                obs = after
+                curve.append(obs.coverage)
+        # an action budget spent on refused plans leaves the coverage where it was
+        curve += [curve[-1]] * (trial.actions + 1 - len(curve))
         result = {**asdict(trial), "coverage_curve": curve, "coverage_final": curve[-1],
                   "mesh_coverage_final": cell.ground_truth_coverage(), "initial_mesh_coverage":
                   cell.initial_state.get("mesh_coverage"), "actions_log": log,

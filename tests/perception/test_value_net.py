@@ -147,3 +147,22 @@ def test_failed_skills_are_penalised_in_the_target_only():
     assert b.rewards.tolist() == pytest.approx([ok.reward, -0.05])
     with pytest.raises(ConfigError):
         TrainConfig(failure_penalty=-1.0)
+
+
+def test_shared_extractor_starts_from_keypoint_unet_weights(tmp_path):
+    from perception.keypoints.unet import KeypointUNet, UNetConfig, save_unet
+
+    torch.manual_seed(1)
+    kp = KeypointUNet(UNetConfig(base_channels=8, levels=2))
+    path = save_unet(kp, tmp_path / "kp.pt")
+    net = GraspValueNet(ValueNetConfig(base_channels=8, unet_levels=2))
+    net.load_backbone_from_keypoints(path)
+    x = torch.rand(1, 4, 16, 16)
+    with torch.no_grad():
+        net.eval()
+        kp.eval()
+        assert torch.allclose(net.backbone.features(x), kp.features(x))
+    with pytest.raises(ConfigError, match="does not match"):
+        GraspValueNet(ValueNetConfig(base_channels=16, unet_levels=2)).load_backbone_from_keypoints(path)
+    with pytest.raises(ConfigError, match="only the 'unet'"):
+        GraspValueNet(SMALL_FCN).load_backbone_from_keypoints(path)
