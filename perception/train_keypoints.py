@@ -25,8 +25,9 @@ from kinematics.errors import FabricFoldError, PerceptionError
 from perception.keypoints.crop import CropTransform, crop_for_mask, crop_input
 from perception.keypoints.dataset import KeypointSample, read_coco
 from perception.keypoints.heuristic import HeuristicKeypointDetector
-from perception.keypoints.unet import (ALL_KEYPOINTS, DEFAULT_WEIGHTS, KeypointUNet, UNetConfig, channels_of,
-                                       decode_heatmaps, save_unet)
+from perception.keypoints.unet import (ALL_KEYPOINTS, DEFAULT_MIN_PEAK_MASS, DEFAULT_WEIGHTS, KeypointUNet,
+                                       UNetConfig, channels_of, decode_heatmaps, keypoint_decision, load_unet,
+                                       save_unet)
 from perception.make_keypoint_dataset import DEFAULT_OUT
 from perception.mask import FabricMasker
 from perception.progress import Progress
@@ -34,7 +35,7 @@ from perception.progress import Progress
 
 @dataclass(frozen=True)
 class TrainConfig:
-    epochs: int = 12
+    epochs: int = 60
     batch_size: int = 16
     lr: float = 2e-3
     weight_decay: float = 1e-4
@@ -189,7 +190,8 @@ def score(items: list[Prepared], predict) -> dict:
 
 @torch.no_grad()
 def evaluate(net: KeypointUNet, items: list[Prepared], cfg: UNetConfig, bf16: bool = False,
-             min_confidence: float = 0.5, batch_size: int = 32) -> dict:
+             min_confidence: float = 0.5, batch_size: int = 32,
+             min_peak_mass: float = DEFAULT_MIN_PEAK_MASS) -> dict:
     """``score`` of the net (crop, forward, sub-pixel decoding, back to full resolution)."""
     net.eval()
 
@@ -200,10 +202,11 @@ def evaluate(net: KeypointUNet, items: list[Prepared], cfg: UNetConfig, bf16: bo
             x, _, _, _, crops = make_batch(chunk, cfg, None)
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                 heat, vis_logit = net(x)
-            conf = torch.sigmoid(vis_logit.float()).numpy()
+            vis_prob = torch.sigmoid(vis_logit.float()).numpy()
             for b in range(len(chunk)):
-                uv_c, _ = decode_heatmaps(heat[b].float())
-                out.append((crops[b].to_full(uv_c), conf[b] >= min_confidence))
+                uv_c, mass = decode_heatmaps(heat[b].float())
+                _, det = keypoint_decision(vis_prob[b], mass, min_confidence, min_peak_mass)
+                out.append((crops[b].to_full(uv_c), det))
         return out
 
     return score(items, predict)
@@ -270,6 +273,20 @@ def train(net: KeypointUNet, train_items: list[Prepared], tcfg: TrainConfig, log
     return history
 
 
+def _eval_only(args, val_s: list[KeypointSample], masker: FabricMasker) -> int:
+    net = load_unet(args.out)
+    val_items = prepare(val_s, args.data, net.config, masker, "preparing val", baseline=HeuristicKeypointDetector())
+    report = {"weights": str(args.out), "min_peak_mass": args.min_peak_mass,
+              "val_fp32": evaluate(net, val_items, net.config, bf16=False, min_peak_mass=args.min_peak_mass),
+              "val_bf16": evaluate(net, val_items, net.config, bf16=True, min_peak_mass=args.min_peak_mass),
+              "val_heuristic_baseline": evaluate_baseline(val_items)}
+    out = args.out.with_name(args.out.stem + "_eval.json")
+    out.write_text(json.dumps(report, indent=1))
+    print(json.dumps(report, indent=1))
+    print(f"report -> {out}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m perception.train_keypoints", description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=DEFAULT_OUT, help=f"dataset directory (default {DEFAULT_OUT})")
@@ -281,7 +298,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--input-px", type=int, default=UNetConfig.input_px)
     ap.add_argument("--no-bf16", action="store_true")
     ap.add_argument("--threads", type=int, default=2, help="torch threads (1 is faster on a loaded machine)")
-    ap.add_argument("--max-minutes", type=float, default=None)
+    ap.add_argument("--max-minutes", type=float, default=45.0, help="wall-clock budget (the issue's 45 min)")
+    ap.add_argument("--eval-only", action="store_true", help="evaluate --out's weights on the validation split")
+    ap.add_argument("--min-peak-mass", type=float, default=DEFAULT_MIN_PEAK_MASS)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -291,6 +310,8 @@ def main(argv: list[str] | None = None) -> int:
         tcfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, bf16=not args.no_bf16,
                            seed=args.seed, max_minutes=args.max_minutes)
         masker = FabricMasker()
+        if args.eval_only:
+            return _eval_only(args, val_s, masker)
         train_items = prepare(train_s, args.data, ucfg, masker, "preparing train")
         val_items = prepare(val_s, args.data, ucfg, masker, "preparing val", baseline=HeuristicKeypointDetector())
     except FabricFoldError as e:

@@ -120,6 +120,22 @@ def decode_heatmaps(logits: torch.Tensor | np.ndarray, window: int = 2) -> tuple
     return uv, mass
 
 
+# The peak mass of a perfect prediction (the sigma = 2 px training target) in the 5 x 5 window.
+PERFECT_PEAK_MASS = 0.62
+# Chosen on the training split of the shipped weights (perception/weights/README.md): below it the
+# heatmap is too diffuse for the peak to be trusted (training images: 78 % of visible keypoints
+# kept at 5 px mean error, 28 % of occluded ones wrongly kept).
+DEFAULT_MIN_PEAK_MASS = 0.4
+
+
+def keypoint_decision(vis_prob: np.ndarray, peak_mass: np.ndarray, min_confidence: float = 0.5,
+                      min_peak_mass: float = DEFAULT_MIN_PEAK_MASS) -> tuple[np.ndarray, np.ndarray]:
+    """(confidence, detected) from the visibility head and the heatmap's peak concentration.
+    A keypoint is detected when the visibility head says so and its heatmap has a clear peak."""
+    conf = np.minimum(vis_prob, np.clip(peak_mass / PERFECT_PEAK_MASS, 0.0, 1.0))
+    return conf, (vis_prob >= min_confidence) & (peak_mass >= min_peak_mass)
+
+
 def load_unet(weights_path: Path) -> KeypointUNet:
     path = Path(weights_path)
     if not path.is_file():
@@ -147,10 +163,12 @@ class UNetKeypointDetector:
     name = "unet_keypoints"
 
     def __init__(self, weights_path: Path | str = DEFAULT_WEIGHTS, min_confidence: float = 0.5,
-                 bf16: bool = True, threads: int | None = None, net: KeypointUNet | None = None):
+                 bf16: bool = True, threads: int | None = None, net: KeypointUNet | None = None,
+                 min_peak_mass: float = DEFAULT_MIN_PEAK_MASS):
         self.net = net.eval() if net is not None else load_unet(Path(weights_path))
         self.config = self.net.config
         self.min_confidence = float(min_confidence)
+        self.min_peak_mass = float(min_peak_mass)
         self.bf16 = bool(bf16)
         if threads is not None:
             torch.set_num_threads(int(threads))
@@ -170,8 +188,9 @@ class UNetKeypointDetector:
             raise PerceptionError(f"expected an RGBDFrame, got {type(frame).__name__}")
         m = check_mask(mask, shape=frame.depth_m.shape, min_pixels=20)
         crop = crop_for_mask(m, self.config.input_px, self.config.margin_frac)
-        uv_c, conf, _ = self.predict_crop(crop_input(frame.rgb, m, crop))
+        uv_c, vis_prob, mass = self.predict_crop(crop_input(frame.rgb, m, crop))
         uv = crop.to_full(uv_c)
+        conf, det = keypoint_decision(vis_prob, mass, self.min_confidence, self.min_peak_mass)
         kps = tuple(Keypoint(ALL_KEYPOINTS[c][1], (float(uv[c, 0]), float(uv[c, 1])), float(conf[c]),
-                             bool(conf[c] >= self.min_confidence)) for c in chans)
+                             bool(det[c])) for c in chans)
         return KeypointSet(fabric, kps)
