@@ -17,9 +17,9 @@ import py_trees
 from py_trees.common import Access, Status
 
 from kinematics.camera import RGBDFrame
-from kinematics.errors import ConfigError, FabricFoldError, TrajectoryRefused, UnreachablePose
+from kinematics.errors import ConfigError, FabricFoldError, PerceptionError, TrajectoryRefused, UnreachablePose
 from skills.backend import ARMS, RobotBackend
-from skills.errors import InvalidSkillInput, SkillFailure, UnreachableGrasp
+from skills.errors import BackendFailure, InvalidSkillInput, SkillFailure, UnreachableGrasp
 from skills.motion import MotionPlanner
 from skills.params import OBS_FRAME_KEY, OBS_MASK_KEY, SKILL_RESULT_KEY, SkillResult
 from skills.phases import Move, PhaseRunner
@@ -158,8 +158,10 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
             # The planner's own refusals (joint limits, a tool line leaving the workspace) mean the
             # motion cannot be done; clearance refusals arrive as ClearanceRefused above.
             self._failure = UnreachableGrasp(f"trajectory refused: {e}").reason
-        except FabricFoldError as e:
+        except (ConfigError, PerceptionError) as e:
             self._failure = InvalidSkillInput(str(e)).reason
+        except FabricFoldError as e:  # the backend's own failures (e.g. a simulator explosion)
+            self._failure = BackendFailure(f"{type(e).__name__}: {e}").reason
         return False
 
     def _note_phase(self) -> None:

@@ -2,7 +2,7 @@
 
 Each carries a short machine-readable ``category`` (the reason's prefix) so trees can branch on
 the kind of failure without parsing prose: "unreachable", "no cloth grasped", "clearance",
-"invalid input".
+"invalid input", "backend".
 """
 from __future__ import annotations
 
@@ -45,3 +45,9 @@ class InvalidSkillInput(SkillFailure):
     """Parameters, frame or mask missing or unusable (bad pixel, no depth, empty mask, ...)."""
 
     category = "invalid input"
+
+
+class BackendFailure(SkillFailure):
+    """The robot (or simulator) itself failed while the skill ran."""
+
+    category = "backend"

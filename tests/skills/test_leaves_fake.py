@@ -181,3 +181,21 @@ def test_fold_moves_both_arms_to_their_places(dual_arm, ik):
     end = fold_move.positions_at(fold_move.duration_s)
     for arm in ("left", "right"):
         assert np.allclose(dual_arm.fk(arm, end[dual_arm.arm_slice(arm)]).position_m, plan.place_m[arm], atol=2e-3)
+
+
+def test_a_backend_failure_mid_motion_is_reported_as_such_and_motion_stopped(dual_arm, ik):
+    from kinematics.errors import FabricFoldError
+
+    class Exploded(FabricFoldError):
+        pass
+
+    class BrokenBackend(FakeBackend):
+        def step(self):
+            if len(self.executed) >= 2:
+                raise Exploded("cloth exploded")
+            return super().step()
+    leaf, be = make(PickPlace("pp", "/params/pp"), dual_arm, ik, backend=BrokenBackend(dual_arm))
+    put("/params/pp", PickPlaceParams(px(-0.2, 0.1), px(-0.1, -0.1)))
+    assert run(leaf) == Status.FAILURE
+    assert result().reason == "backend: Exploded: cloth exploded"
+    assert ("stop", None) in be.log and ("open", "left") in be.log
