@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import time
 from pathlib import Path
@@ -59,14 +60,14 @@ def _state(world, name: str, seed: int) -> float:
     return world.mesh_coverage()
 
 
-def latency(repeats: int, weights: Path) -> None:
+def latency(repeats: int, weights: Path, threads: int) -> None:
     masker = FabricMasker()
     heuristic = HeuristicKeypointDetector()
     policy = GeometricGraspPolicy()
     unet = None
     if weights.is_file():
         unet = {"bf16": UNetKeypointDetector(weights, bf16=True), "fp32": UNetKeypointDetector(weights, bf16=False)}
-    torch.set_num_threads(2)
+    torch.set_num_threads(threads)
     for kind in ("towel", "tshirt"):
         world = _world(kind)
         try:
@@ -136,8 +137,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--weights", type=Path, default=DEFAULT_WEIGHTS)
     ap.add_argument("--coverage-states", type=int, default=6, help="seeded states per garment (0: skip)")
+    ap.add_argument("--threads", type=int, default=2, help="torch threads (1 is faster on a loaded machine)")
+    ap.add_argument("--no-latency", action="store_true")
     args = ap.parse_args(argv)
-    latency(args.repeats, args.weights)
+    print(f"torch threads {args.threads}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    if not args.no_latency:
+        latency(args.repeats, args.weights, args.threads)
     if args.coverage_states > 0:
         coverage_agreement(args.coverage_states)
     return 0

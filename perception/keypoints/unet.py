@@ -166,6 +166,7 @@ class UNetKeypointDetector:
                  bf16: bool = True, threads: int | None = None, net: KeypointUNet | None = None,
                  min_peak_mass: float = DEFAULT_MIN_PEAK_MASS):
         self.net = net.eval() if net is not None else load_unet(Path(weights_path))
+        self.net = self.net.to(memory_format=torch.channels_last)  # the layout oneDNN's bf16 kernels want
         self.config = self.net.config
         self.min_confidence = float(min_confidence)
         self.min_peak_mass = float(min_peak_mass)
@@ -176,7 +177,7 @@ class UNetKeypointDetector:
     @torch.no_grad()
     def predict_crop(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(4, S, S) input -> (K, 2) crop-pixel uv, (K,) visibility probability, (K,) peak mass."""
-        t = torch.from_numpy(np.ascontiguousarray(x))[None]
+        t = torch.from_numpy(np.ascontiguousarray(x))[None].contiguous(memory_format=torch.channels_last)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
             heat, vis = self.net(t)
         uv, mass = decode_heatmaps(heat[0].float())
