@@ -16,7 +16,7 @@ from typing import Callable
 
 from executive.exit_codes import EXIT_FAILED, EXIT_USAGE
 from kinematics.errors import ConfigError, FabricFoldError, MissingWeights
-from trees.config import FABRICS, PrimitivePolicyConfig, TreeConfig
+from trees.config import FABRICS, POLICY_MODES, PrimitivePolicyConfig, TreeConfig
 from trees.registry import UnknownTree, default_fabric, known_trees
 
 INITS = ("crumpled", "mild", "tucked_sleeve", "flat")
@@ -41,6 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=defaults.seed, help="seeds the initial state and the Eq. 3 draws")
     p.add_argument("--max-actions", type=int, default=defaults.unfold.max_actions,
                    help="action budget for the whole episode (paper: 20)")
+    p.add_argument("--policy", default="multi",
+                   help="primitive policy: " + ", ".join(POLICY_MODES) + " (multi = Eq. 3 + Eq. 4; the others are "
+                        "the paper's single-primitive / quasi-static baselines)")
     p.add_argument("--s1", type=float, default=defaults.unfold.policy.s1, help="Eq. 3 threshold S1")
     p.add_argument("--s2", type=float, default=defaults.unfold.policy.s2, help="Eq. 3 threshold S2 / unfold gate")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<tree>-<UTC time>/)")
@@ -83,7 +86,8 @@ def parse_options(argv: list[str] | None) -> RunOptions:
     if a.max_actions < 1:
         raise UsageError(f"--max-actions must be >= 1, got {a.max_actions}")
     base = TreeConfig()
-    unfold = replace(base.unfold, max_actions=a.max_actions, policy=PrimitivePolicyConfig(s1=a.s1, s2=a.s2))
+    unfold = replace(base.unfold, max_actions=a.max_actions,
+                     policy=PrimitivePolicyConfig(s1=a.s1, s2=a.s2, mode=a.policy))
     config = replace(base, seed=a.seed, unfold=unfold)
     out = a.out or Path("runs") / f"{a.tree}-{datetime.now(timezone.utc):%Y%m%d-%H%M%S}"
     return RunOptions(a.tree, fabric, a.init, a.seed, out, a.gui, a.dump_only, config, a.keypoint_weights,

@@ -25,14 +25,23 @@ def check_fabric(fabric: str) -> str:
     return fabric
 
 
+# The paper's Table 1 baselines beside its multi-primitive policy: one primitive only, or the two
+# quasi-static ones chosen by Eq. 4.
+POLICY_MODES = ("multi", "fling", "pp", "pd", "pp+pd")
+
+
 @dataclass(frozen=True)
 class PrimitivePolicyConfig:
-    """Eq. 3 thresholds: fling below ``s1``, fine-tuning above ``s2`` (also the unfold gate)."""
+    """Eq. 3 thresholds: fling below ``s1``, fine-tuning above ``s2`` (also the unfold gate).
+    ``mode`` "multi" is Eq. 3 + Eq. 4; the others are single-primitive or quasi-static baselines."""
 
     s1: float = 0.65
     s2: float = 0.8
+    mode: str = "multi"
 
     def __post_init__(self):
+        if self.mode not in POLICY_MODES:
+            raise ConfigError(f"unknown policy {self.mode!r}; known: {', '.join(POLICY_MODES)}")
         _fraction("S1", self.s1)
         _fraction("S2", self.s2)
         if not self.s1 < self.s2:

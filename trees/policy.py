@@ -99,10 +99,19 @@ class PrimitiveChoice:
 def choose_primitive(coverage: float, keypoints: KeypointSet | None, camera: PinholeCamera | None,
                      pairs: tuple[SameSidePair, ...], rng: np.random.Generator,
                      config: PrimitivePolicyConfig) -> PrimitiveChoice:
-    """Eq. 3, then Eq. 4 when the draw is quasi-static."""
-    p = fling_probability(coverage, config)
-    if draw_primitive_class(coverage, rng, config) == DYNAMIC:
-        return PrimitiveChoice(DYNAMIC, float(coverage), p)
+    """Eq. 3, then Eq. 4 when the draw is quasi-static (``config.mode`` "multi"); the baseline
+    modes skip the draw: always fling, always pick & place, always pick & drag, or Eq. 4 alone."""
+    fixed = {"fling": DYNAMIC, "pp": "pick_place", "pd": "pick_drag"}
+    if config.mode in fixed:
+        _check_coverage(coverage)
+        primitive = fixed[config.mode]
+        return PrimitiveChoice(primitive, float(coverage), 1.0 if primitive == DYNAMIC else 0.0)
+    if config.mode == "pp+pd":
+        p = 0.0
+    else:
+        p = fling_probability(coverage, config)
+        if draw_primitive_class(coverage, rng, config) == DYNAMIC:
+            return PrimitiveChoice(DYNAMIC, float(coverage), p)
     measures = ()
     if keypoints is not None and pairs:
         if camera is None:

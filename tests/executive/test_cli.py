@@ -29,6 +29,7 @@ def test_unknown_tree_lists_known(capsys):
     (["--tree", "fold_tshirt", "--fabric", "towel"], ["fold_tshirt", "towel"]),
     (["--tree", "fold_towel", "--init", "tucked_sleeve"], ["tucked_sleeve", "towel"]),
     (["--bogus"], ["--bogus"]),
+    (["--policy", "sock"], ["unknown policy", "sock"]),
 ])
 def test_bad_options_give_one_line_and_exit_2(argv, words, capsys, tmp_path):
     assert main(argv + ["--out", str(tmp_path / "o"), "--dump-only"]) == 2

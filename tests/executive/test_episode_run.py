@@ -130,3 +130,14 @@ def test_unmeasurable_final_state_is_reported_not_invented(tmp_path):
     assert summary["coverage_final"] is None
     assert "final measurement failed: no cloth in view" == summary["coverage_final_note"]
     assert "no cloth in view" in summary["failure_reason"]
+
+
+def test_policy_option_reaches_the_tree(tmp_path):
+    world = FakeWorld(coverage=0.9, uv={})  # gate closed (no keypoints): the loop acts until the budget
+    out = tmp_path / "run"
+    rc = main(["--tree", "unfold", "--policy", "fling", "--max-actions", "3", "--out", str(out)],
+              services=fake_services(world))
+    assert rc == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["config"]["policy"] == "fling"
+    assert [r["primitive"] for r in summary["action_log"]] == ["fling"] * 3  # Eq. 3 would say 1 % fling

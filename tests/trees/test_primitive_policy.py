@@ -137,3 +137,24 @@ def test_choose_primitive_leaf_writes_choice():
 def test_d0_must_be_positive():
     with pytest.raises(ConfigError):
         SameSidePair("left", "left_shoulder", "left_sleeve", 0.0)
+
+
+@pytest.mark.parametrize("mode,expected", [("fling", {"fling"}), ("pp", {"pick_place"}), ("pd", {"pick_drag"})])
+def test_single_primitive_baselines(mode, expected):
+    cfg = PrimitivePolicyConfig(mode=mode)
+    rng = np.random.default_rng(0)
+    got = {choose_primitive(c, _shirt(), CAM, _pairs(0.4), rng, cfg).primitive for c in (0.1, 0.7, 0.95)
+           for _ in range(50)}
+    assert got == expected
+
+
+def test_quasi_static_baseline_is_eq4_alone():
+    cfg = PrimitivePolicyConfig(mode="pp+pd")
+    rng = np.random.default_rng(0)
+    assert {choose_primitive(0.1, _shirt(), CAM, _pairs(0.4), rng, cfg).primitive for _ in range(100)} == {"pick_drag"}
+    assert {choose_primitive(0.1, _shirt(), CAM, _pairs(0.3), rng, cfg).primitive for _ in range(100)} == {"pick_place"}
+
+
+def test_unknown_policy_mode():
+    with pytest.raises(ConfigError, match="unknown policy"):
+        PrimitivePolicyConfig(mode="sock")
