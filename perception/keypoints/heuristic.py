@@ -7,7 +7,8 @@ corner's angle is near a right angle.
 T-shirt: on a polygonal approximation of the outline, the two deepest convexity defects are the
 armpits. Between them one outline arc is the hem (straight) and the other runs cuff - shoulder -
 neck - shoulder - cuff. The hem arc's ends are the waist corners, the cuff is the polygon edge
-farthest from the armpit, the shoulder is the corner of the top arc between cuff and neck. "left"
+farthest from the armpit (visible only if it is a sleeve's length away), the shoulder is the
+corner of the top arc between cuff and neck. "left"
 is the wearer's left = image right with the neck toward the image top (``keypoints/base.py``).
 With fewer than two clear armpits (a sleeve folded onto the body) nothing is reported visible.
 """
@@ -38,6 +39,9 @@ class HeuristicKeypointConfig:
     min_armpit_depth_frac: float = 0.12  # defect depth / sqrt(mask area)
     min_neck_depth_frac: float = 0.02
     min_shoulder_corner_frac: float = 0.04  # shoulder distance from the cuff-neck chord / sqrt(area)
+    # armpit-to-cuff distance / sqrt(area): shorter means the "sleeve" is a fold or the body edge
+    # (a flat child-size shirt measures ~0.6)
+    min_sleeve_frac: float = 0.35
     min_visible_confidence: float = 0.5
 
     def __post_init__(self):
@@ -204,7 +208,8 @@ class HeuristicKeypointDetector:
                 sh_conf = float(min(1.0, dd[k] / scale / (2 * cfg.min_shoulder_corner_frac)))
             side = "left" if np.dot(P[f] - waist_mid, right_dir) > 0 else "right"
             found[f"{side}_waist"] = (P[waist_i], conf)
-            found[f"{side}_sleeve"] = (cuff_mid, conf)
+            sleeve_conf = conf if dist[tip] / scale >= cfg.min_sleeve_frac else 0.0
+            found[f"{side}_sleeve"] = (cuff_mid, sleeve_conf)
             found[f"{side}_shoulder"] = (shoulder, min(conf, sh_conf))
         if len(found) != 6:  # both armpits fell on the same side: not a T-shirt outline we understand
             return _none_visible("tshirt", names)
