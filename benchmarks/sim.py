@@ -227,10 +227,13 @@ def run_agreement(kinds, n_states: int) -> float:
                 name, seed = names[i % len(names)], i // len(names)
                 st = states.apply(w, name, seed)
                 mesh = w.mesh_coverage()
-                seen = camera_coverage(w.capture("overhead"), w.garment.flat_area_m2, region_half_extent_m=0.52)
+                bases = [(*w.dual_arm.base_pose(a).position_m[:2], 0.12) for a in ("left", "right")]
+                seen = camera_coverage(w.capture("overhead"), w.garment.flat_area_m2, exclude_discs_m=bases)
+                reach = float(np.abs(w.cloth_nodes_m()[:, :2]).max())
                 worst = max(worst, abs(seen - mesh))
                 print(f"  {kind:6s} {name:13s} seed {seed:2d}  mesh {mesh:.3f}  camera {seen:.3f}  "
-                      f"diff {seen - mesh:+.3f}{'  (cached)' if st.from_cache else ''}", flush=True)
+                      f"diff {seen - mesh:+.3f}  cloth max |x|,|y| {reach:.2f} m"
+                      f"{'  (cached)' if st.from_cache else ''}", flush=True)
     print(f"max |camera - mesh| = {worst:.3f}")
     return worst
 

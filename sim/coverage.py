@@ -82,12 +82,14 @@ def mesh_coverage(nodes_m, triangles, flat_area_m2: float, config: CoverageConfi
 
 
 def camera_coverage(frame: RGBDFrame, flat_area_m2: float, min_height_m: float = 0.0015,
-                    table_z_m: float = 0.0, region_half_extent_m: float | None = None) -> float:
+                    table_z_m: float = 0.0, region_half_extent_m: float | None = None,
+                    exclude_discs_m=()) -> float:
     """Coverage measured from an overhead RGB-D frame: pixels whose surface is above the table.
 
     Each pixel's footprint on a surface parallel to the image plane is z^2 / (fx fy), so raised
     cloth (nearer the camera, looking bigger) is not over-counted. Needs a camera looking straight
-    down. ``region_half_extent_m`` limits the count to |x|, |y| below it (to leave the arm bases out).
+    down. ``region_half_extent_m`` limits the count to |x|, |y| below it; ``exclude_discs_m``
+    ((x, y, radius) in world metres) leaves out e.g. the arm bases.
     """
     cam = frame.camera
     axis = cam.world_from_camera[:3, 2]
@@ -102,5 +104,7 @@ def camera_coverage(frame: RGBDFrame, flat_area_m2: float, min_height_m: float =
     mask = pts[..., 2] > table_z_m + min_height_m
     if region_half_extent_m is not None:
         mask &= (np.abs(pts[..., 0]) < region_half_extent_m) & (np.abs(pts[..., 1]) < region_half_extent_m)
+    for x, y, r in exclude_discs_m:
+        mask &= (pts[..., 0] - x) ** 2 + (pts[..., 1] - y) ** 2 > r * r
     area = float(np.sum(z[mask] ** 2)) / (cam.fx_px * cam.fy_px)
     return area / flat_area_m2

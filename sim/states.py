@@ -30,7 +30,10 @@ from sim.garments import TShirtSpec
 from sim.proxy import ProxyGripper, move_together
 
 STATES = ("flat", "crumpled", "mild", "tucked_sleeve")
-_GENERATOR_VERSION = 1
+# Bumped whenever generation changes, so stale cached states miss. The random stream stays seeded
+# by _RNG_STREAM so that a change (e.g. v2's spread check) keeps every seed's draws unchanged.
+_GENERATOR_VERSION = 2
+_RNG_STREAM = 1
 
 
 def default_cache_dir() -> Path:
@@ -45,6 +48,8 @@ class StateConfig:
     tucked_min_coverage: float = 0.75
     max_attempts: int = 4
     settle_max_s: float = 2.0
+    # Crumpled cloth must stay within |x|, |y| <= this (the overhead view is +-0.47 m in y).
+    max_spread_m: float = 0.45
 
     def __post_init__(self):
         if self.max_attempts < 1 or self.settle_max_s <= 0:
@@ -86,7 +91,7 @@ class StateGenerator:
             raise UnknownName(f"initial state for a {world.garment.kind}", name, valid)
         if world.busy or any(world.is_holding(a) for a in ("left", "right")):
             raise SimError("cannot generate a cloth state while the world is busy or holding cloth")
-        rng = np.random.default_rng([_GENERATOR_VERSION, STATES.index(name), int(seed)])
+        rng = np.random.default_rng([_RNG_STREAM, STATES.index(name), int(seed)])
         getattr(self, f"_{name}")(world, rng)
         return world.cloth_nodes_m(), world.mesh_coverage()
 
@@ -125,7 +130,10 @@ class StateGenerator:
                                                 centre[1] + radius * math.sin(a), z])], 0.15)
                 px.release()
                 self._settle(world)
-                if world.mesh_coverage() <= self.config.crumpled_max_coverage:
+                spread = float(np.abs(world.cloth_nodes_m()[:, :2]).max())
+                # A strand dragged out of the camera's view and the arms' reach is re-crumpled too.
+                if (world.mesh_coverage() <= self.config.crumpled_max_coverage
+                        and spread <= self.config.max_spread_m):
                     break
         finally:
             px.remove()

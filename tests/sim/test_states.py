@@ -72,7 +72,8 @@ def test_cache_key_changes_with_garment(towel_world, tmp_path):
 def test_observed_coverage_agrees_with_mesh_coverage(towel_states):
     _, out = towel_states
     for (name, seed), (st, frame, mesh_cov) in out.items():
-        seen = camera_coverage(frame, 0.2, region_half_extent_m=0.52)  # flat towel is 0.5 x 0.4 m
+        bases = [(-0.6, 0.0, 0.12), (0.6, 0.0, 0.12)]  # stowed arms: only their bases are in view
+        seen = camera_coverage(frame, 0.2, exclude_discs_m=bases)  # flat towel is 0.5 x 0.4 m
         assert abs(seen - mesh_cov) < 0.03, (name, seed, seen, mesh_cov)
 
 
