@@ -71,18 +71,36 @@ def apply_fold(xy: np.ndarray, line: FoldLine) -> np.ndarray:
 
 
 def towel_fold_lines(flat_xy: np.ndarray, kp: Mapping[str, int]) -> list[list[FoldLine]]:
-    """Half across the long side, then half again; all four direction choices."""
+    """Fold in half, then in half again: every admissible ideal.
+
+    The second fold either crosses the first (a quarter) or runs parallel to it (a strip folded in
+    half twice along the same axis: what the two-arm heuristic does when only the edge whose corners
+    lie one on each arm's side is reachable). Each fold may carry either half onto the other.
+    """
     c = {k: flat_xy[i] for k, i in kp.items()}
     centre = np.mean([c["corner1"], c["corner2"], c["corner3"], c["corner4"]], axis=0)
-    along_top = c["corner2"] - c["corner1"]
-    along_side = c["corner4"] - c["corner1"]
-    long_, short = (along_top, along_side) if np.linalg.norm(along_top) >= np.linalg.norm(along_side) \
-        else (along_side, along_top)
-    # First fold halves the long side: its fold line runs along the short side.
+    axis_a = c["corner2"] - c["corner1"]
+    axis_b = c["corner4"] - c["corner1"]
     variants = []
-    for s1, s2 in itertools.product((1, -1), (1, -1)):
-        variants.append([FoldLine(tuple(centre), tuple(short), s1), FoldLine(tuple(centre), tuple(long_), s2)])
+    for first_line, first_normal in ((axis_a, axis_b), (axis_b, axis_a)):
+        n = first_normal / np.linalg.norm(first_normal)
+        for s1, s2 in itertools.product((1, -1), (1, -1)):
+            first = FoldLine(tuple(centre), tuple(first_line), s1)
+            # Quarter: the second line is perpendicular through the centre.
+            variants.append([first, FoldLine(tuple(centre), tuple(first_normal), s2)])
+            # Strip: parallel, through the middle of the remaining half (a quarter of the way across).
+            # The remaining half lies on the side opposite the carried one (-s1).
+            span = abs(np.dot(c["corner4"] - c["corner1"], n)) if first_normal is axis_b else \
+                abs(np.dot(c["corner2"] - c["corner1"], n))
+            offset = -s1 * _side_sign(first_line, n) * span / 4
+            variants.append([first, FoldLine(tuple(centre + offset * n), tuple(first_line), s2)])
     return variants
+
+
+def _side_sign(direction: np.ndarray, normal: np.ndarray) -> float:
+    """+1 when ``normal`` points to the +side of a line with ``direction`` (see _signed_side)."""
+    d = direction / np.linalg.norm(direction)
+    return float(np.sign(d[0] * normal[1] - d[1] * normal[0]))
 
 
 def tshirt_fold_lines(flat_xy: np.ndarray, kp: Mapping[str, int]) -> list[list[FoldLine]]:

@@ -61,3 +61,21 @@ def test_diverged_nodes_are_refused():
     bad[3, 0] = np.nan
     with pytest.raises(ConfigError, match="NaN"):
         _judge(mesh, bad)
+
+
+@pytest.mark.parametrize("axis", ["corner2", "corner4"])
+def test_towel_strip_fold_is_accepted(axis):
+    """Half along one axis, then half again along the same axis (the two-arm heuristic's strip)."""
+    mesh = make_mesh(TowelSpec())
+    xy = mesh.vertices_m[:, :2].copy()
+    c1 = xy[mesh.keypoints["corner1"]]
+    d = xy[mesh.keypoints[axis]] - c1
+    n = np.array([-d[1], d[0]]) / np.linalg.norm(d)  # normal to the fold lines
+    t = (xy - xy.mean(axis=0)) @ n  # signed coordinate across the fold lines
+    half = np.abs(t).max()
+    t1 = -np.abs(t)  # first fold: + half onto - half, t in [-half, 0]
+    t2 = -half / 2 - np.abs(t1 + half / 2)  # second fold about -half/2
+    folded = xy + (t2 - t)[:, None] * n
+    v = _judge(mesh, _lift(folded))
+    assert v.success, v.reason
+    assert v.area_ratio == pytest.approx(1.0, abs=0.05)
