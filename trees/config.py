@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 from kinematics.errors import ConfigError
 from perception.keypoints.base import KEYPOINT_NAMES
+from trees.validity import ActionValidityConfig
 
 FABRICS = tuple(KEYPOINT_NAMES)
 
@@ -81,7 +82,11 @@ class UnfoldConfig:
     policy: PrimitivePolicyConfig = field(default_factory=PrimitivePolicyConfig)
     max_actions: int = 20  # the paper's failure bound, for the whole episode (unfold + fold)
     max_failures_in_row: int = 3
-    grasp_candidates: int = 5  # how many best-first candidates the grasp policy proposes per action
+    grasp_candidates: int = 5  # how many best-first valid candidates an action may fall back through
+    # The policy is asked for this many times grasp_candidates; the first valid ones are kept
+    # (trees.validity): a mask-only policy proposes many the arms cannot execute.
+    candidate_oversample: int = 4
+    validity: ActionValidityConfig = field(default_factory=ActionValidityConfig)
     # Keypoints the gate needs detected; None = every keypoint of the fabric (the fold uses them all).
     required_keypoints: tuple[str, ...] | None = None
     # Eq. 4 pairs per fabric. The paper defines K_ss for the T-shirt's shoulder/sleeve; a towel has
@@ -90,7 +95,7 @@ class UnfoldConfig:
         default_factory=lambda: {"tshirt": tshirt_same_side_pairs(DEFAULT_TSHIRT_D0_M), "towel": ()})
 
     def __post_init__(self):
-        for name in ("max_actions", "max_failures_in_row", "grasp_candidates"):
+        for name in ("max_actions", "max_failures_in_row", "grasp_candidates", "candidate_oversample"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ConfigError(f"{name} must be a positive integer, got {v!r}")

@@ -11,7 +11,8 @@ from kinematics.errors import FabricFoldError
 from perception.grasping.base import GraspAction, GraspPolicy
 from skills.params import LineGraspParams, PickPlaceParams
 from trees.episode import AttemptSpec
-from trees.keys import (ATTEMPT_KEY, CANDIDATE_INDEX_KEY, CANDIDATES_KEY, FAILURE_REASON_KEY, FALLBACK_KEY,
+from trees.validity import ActionValidity, ActionValidityConfig, filter_valid
+from trees.keys import (ATTEMPT_KEY, CANDIDATE_INDEX_KEY, CANDIDATES_KEY, FAILURE_REASON_KEY, FALLBACK_KEY, INVALID_KEY,
                         OBS_FRAME_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY, PARAMS_KEYS, PRIMITIVE_KEY, REFUSED_KEY,
                         SKIPPED_KEY)
 
@@ -45,35 +46,49 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
     """Writes the policy's candidates for the chosen primitive (possibly none) and resets the
     candidate pointer; UseCandidate reports an empty list as a failed attempt."""
 
-    def __init__(self, name: str, policy: GraspPolicy, k: int):
+    def __init__(self, name: str, policy: GraspPolicy, k: int, oversample: int = 1,
+                 validity: ActionValidity | None = None, validity_config: ActionValidityConfig | None = None):
+        """``validity`` filters the proposals; when None and ``validity_config`` is given, it is
+        built in ``setup`` from the ``dual_arm`` the skills get (no dual_arm: no filtering)."""
         super().__init__(name=name)
         self.policy = policy
         self.k = k
+        self.oversample = oversample
+        self.validity = validity
+        self.validity_config = validity_config
         self.bb = self.attach_blackboard_client(name=name)
         for key in (OBS_FRAME_KEY, OBS_MASK_KEY, OBS_KEYPOINTS_KEY, PRIMITIVE_KEY, REFUSED_KEY):
             self.bb.register_key(key, access=Access.READ)
-        for key in (CANDIDATES_KEY, CANDIDATE_INDEX_KEY, FAILURE_REASON_KEY, SKIPPED_KEY):
+        for key in (CANDIDATES_KEY, CANDIDATE_INDEX_KEY, FAILURE_REASON_KEY, SKIPPED_KEY, INVALID_KEY):
             self.bb.register_key(key, access=Access.WRITE)
+
+    def setup(self, **kwargs) -> None:
+        if self.validity is None and self.validity_config is not None and kwargs.get("dual_arm") is not None:
+            self.validity = ActionValidity.from_dual_arm(kwargs["dual_arm"], self.validity_config)
 
     def update(self) -> Status:
         primitive = self.bb.get(PRIMITIVE_KEY).primitive
+        frame, mask = self.bb.get(OBS_FRAME_KEY), self.bb.get(OBS_MASK_KEY)
         try:
-            found = self.policy.candidates(self.bb.get(OBS_FRAME_KEY), self.bb.get(OBS_MASK_KEY), primitive,
-                                           keypoints=self.bb.get(OBS_KEYPOINTS_KEY), k=self.k)
+            proposed = self.policy.candidates(frame, mask, primitive, keypoints=self.bb.get(OBS_KEYPOINTS_KEY),
+                                              k=self.k * self.oversample)
         except FabricFoldError as e:
-            found = []
+            proposed = []
             self.bb.set(FAILURE_REASON_KEY, f"{self.name}: {e}")
-        wrong = [a.primitive for a in found if a.primitive != primitive]
+        wrong = [a.primitive for a in proposed if a.primitive != primitive]
         if wrong:
             raise FabricFoldError(f"grasp policy {getattr(self.policy, 'name', self.policy)!r} returned "
                                   f"{wrong} candidates when asked for {primitive!r}")
         refused = {params for p, params in (self.bb.get(REFUSED_KEY) if self.bb.exists(REFUSED_KEY) else ())
                    if p == primitive}
-        fresh = [a for a in found[: self.k] if _params_or_none(a) not in refused]
+        untried = [a for a in proposed if _params_or_none(a) not in refused]
+        fresh, invalid = filter_valid(self.validity, frame, mask, untried, self.k)
         self.bb.set(CANDIDATES_KEY, tuple(fresh))
         self.bb.set(CANDIDATE_INDEX_KEY, 0)
-        self.bb.set(SKIPPED_KEY, min(len(found), self.k) - len(fresh))
-        self.feedback_message = f"{len(fresh)} {primitive} candidates ({len(found) - len(fresh)} already refused)"
+        self.bb.set(SKIPPED_KEY, len(proposed) - len(untried))
+        self.bb.set(INVALID_KEY, f"{len(invalid)} invalid, first: {invalid[0]}" if invalid else "")
+        self.feedback_message = (f"{len(fresh)} {primitive} candidates of {len(proposed)} proposed "
+                                 f"({len(proposed) - len(untried)} already refused, {len(invalid)} invalid)")
         return Status.SUCCESS
 
 
@@ -103,7 +118,7 @@ class UseCandidate(py_trees.behaviour.Behaviour):
     def __init__(self, name: str):
         super().__init__(name=name)
         self.bb = self.attach_blackboard_client(name=name)
-        for key in (CANDIDATES_KEY, PRIMITIVE_KEY, SKIPPED_KEY):
+        for key in (CANDIDATES_KEY, PRIMITIVE_KEY, SKIPPED_KEY, INVALID_KEY):
             self.bb.register_key(key, access=Access.READ)
         for key in (CANDIDATE_INDEX_KEY, ATTEMPT_KEY, FAILURE_REASON_KEY, *PARAMS_KEYS.values()):
             self.bb.register_key(key, access=Access.WRITE)
@@ -117,6 +132,9 @@ class UseCandidate(py_trees.behaviour.Behaviour):
             reason = f"no valid {primitive} grasp candidate" + (
                 f" left after {index} tried" if index else
                 f" ({skipped} proposed, all refused earlier in this scene)" if skipped else "")
+            invalid = self.bb.get(INVALID_KEY) if self.bb.exists(INVALID_KEY) else ""
+            if invalid and not index:
+                reason += f" ({invalid})"
             self.bb.set(FAILURE_REASON_KEY, reason)
             self.feedback_message = reason
             return Status.FAILURE

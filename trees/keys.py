@@ -16,6 +16,7 @@ CANDIDATES_KEY = "/unfold/candidates"           # tuple[GraspAction, ...], best 
 CANDIDATE_INDEX_KEY = "/unfold/candidate_index"  # int, which candidate the next attempt uses
 FALLBACK_KEY = "/unfold/fallback"               # bool, the last attempt failed: try the next-best candidate
 SKIPPED_KEY = "/unfold/skipped"                 # int, candidates ChooseGrasps dropped as already refused
+INVALID_KEY = "/unfold/invalid"                 # str, why the proposals ChooseGrasps dropped were invalid ("" if none)
 REFUSED_KEY = "/unfold/refused"                 # tuple[(primitive, params)], refused since the cloth last moved
 
 ACTIONS_KEY = "/episode/actions"                # int, executed actions so far (the paper's 20-action bound)
@@ -36,7 +37,7 @@ PARAMS_KEYS = {
 
 __all__ = [
     "OBS_FRAME_KEY", "OBS_MASK_KEY", "SKILL_RESULT_KEY", "OBS_COVERAGE_KEY", "OBS_KEYPOINTS_KEY",
-    "OBS_COUNT_KEY", "PRIMITIVE_KEY", "CANDIDATES_KEY", "CANDIDATE_INDEX_KEY", "FALLBACK_KEY", "REFUSED_KEY",
+    "OBS_COUNT_KEY", "PRIMITIVE_KEY", "CANDIDATES_KEY", "INVALID_KEY", "CANDIDATE_INDEX_KEY", "FALLBACK_KEY", "REFUSED_KEY",
     "SKIPPED_KEY", "ACTIONS_KEY", "FAILURES_IN_ROW_KEY", "FAILURE_REASON_KEY", "ACTION_LOG_KEY", "FOLDED_KEY",
     "ATTEMPT_KEY", "PARAMS_KEYS",
 ]

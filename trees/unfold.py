@@ -60,7 +60,8 @@ def build_unfold(fabric: str, leaves: SkillLeaves, perception: PerceptionKit, co
             Seq(name="choose action", memory=True, children=[
                 ChoosePrimitive(name="choose primitive (Eq. 3/Eq. 4)", pairs=config.pairs_for(fabric), rng=rng,
                                 config=config.policy),
-                ChooseGrasps(name="grasp candidates", policy=perception.grasp_policy, k=config.grasp_candidates)])]),
+                ChooseGrasps(name="grasp candidates", policy=perception.grasp_policy, k=config.grasp_candidates,
+                             oversample=config.candidate_oversample, validity_config=config.validity)])]),
         RecordAttempt(name="record unfold attempt", child=attempt, swallow_failure=True, candidate_fallback=True),
         observe("observe (after action)")])
     return Seq(name="unfold", memory=True, children=[
