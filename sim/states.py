@@ -31,8 +31,8 @@ from sim.proxy import ProxyGripper, move_together
 
 STATES = ("flat", "crumpled", "mild", "tucked_sleeve")
 # Bumped whenever generation changes, so stale cached states miss. The random stream stays seeded
-# by _RNG_STREAM so that a change (e.g. v2's spread check) keeps every seed's draws unchanged.
-_GENERATOR_VERSION = 2
+# by _RNG_STREAM so that a change keeps the draws of every attempt it does not touch.
+_GENERATOR_VERSION = 3
 _RNG_STREAM = 1
 
 
@@ -115,9 +115,16 @@ class StateGenerator:
         self._flat(world, rng)
         px = ProxyGripper(world)
         try:
-            for _ in range(self.config.max_attempts):
+            for attempt in range(self.config.max_attempts):
                 nodes = world.cloth_nodes_m()
-                px.grab_node(int(rng.integers(len(nodes))))
+                if attempt == 0:
+                    node = int(rng.integers(len(nodes)))
+                else:
+                    # Re-crumple from the top of the pile: pulling a buried node up through the
+                    # layers above it made self-colliding cloth explode.
+                    top = np.argsort(nodes[:, 2])[-max(3, len(nodes) // 10):]
+                    node = int(rng.choice(top))
+                px.grab_node(node)
                 centre = rng.uniform(-0.06, 0.06, 2)
                 lift = rng.uniform(0.3, 0.45)
                 move_together(world, [(px, [centre[0], centre[1], lift])], 0.8)
