@@ -1,6 +1,7 @@
 """A geometric grasp-policy baseline from the fabric mask (and keypoints), no learning.
 
-- fling: lines through the mask centroid, the principal axis first, then its perpendicular, then
+- fling: with keypoints, both ends of one garment edge first (adjacent towel corners, the
+  T-shirt's shoulders or hem corners); then lines through the mask centroid, the principal axis first, then its perpendicular, then
   other angles by the cloth's span; ``width_px=None`` so the grasps sit at the mask's extremes on
   the line (DextAIRity's rule, which the fling skill applies to the same mask).
 - pick_place: the mask points farthest from the centroid (one per direction), pulled outward
@@ -50,6 +51,13 @@ class GeometricGraspConfig:
             raise ConfigError("n_fling_angles and edge_inset_px must be >= 0, pull_px > 0")
         if not 0 < self.sleeve_ratio_threshold <= 1:
             raise ConfigError(f"sleeve_ratio_threshold must be in (0, 1], got {self.sleeve_ratio_threshold}")
+
+
+# Keypoint pairs that are the two ends of one garment edge (towel corners are in outline order).
+_EDGE_PAIRS = {
+    "towel": (("corner1", "corner2"), ("corner2", "corner3"), ("corner3", "corner4"), ("corner4", "corner1")),
+    "tshirt": (("left_shoulder", "right_shoulder"), ("left_waist", "right_waist")),
+}
 
 
 def _unit(a: float) -> np.ndarray:
@@ -118,7 +126,7 @@ class GeometricGraspPolicy:
         shape = None if frame is None else frame.depth_m.shape
         geo = MaskGeometry(check_mask(mask, shape=shape, min_pixels=self.config.min_mask_px))
         if primitive == "fling":
-            acts = self._fling(geo)
+            acts = self._fling_edges(geo, keypoints) + self._fling(geo)
         elif primitive == "pick_place":
             acts = self._pick_place(geo)
         else:
@@ -146,6 +154,50 @@ class GeometricGraspPolicy:
         return out
 
     # ---- fling ----
+    def _fling_edges(self, geo: MaskGeometry, kps: KeypointSet | None) -> list[GraspAction]:
+        """Flings holding both ends of one garment edge, from detected keypoints: the two
+        farthest-apart points through the centre usually are diagonal corners, and a cloth flung
+        by its diagonal lands as a triangle (pybullet-cloth.md: 0.31 -> 0.36 coverage; adjacent
+        corners 0.31 -> 0.83). Each end is pulled inward toward the mask centre onto cloth."""
+        cfg = self.config
+        if kps is None or kps.fabric not in _EDGE_PAIRS:
+            return []
+        ends = []
+        for a, b in _EDGE_PAIRS[kps.fabric]:
+            pa, pb = kps.uv(a), kps.uv(b)
+            if pa is None or pb is None:
+                continue
+            pa, pb = self._inward_on_cloth(geo, pa), self._inward_on_cloth(geo, pb)
+            if pa is None or pb is None:
+                continue
+            width = float(np.linalg.norm(pb - pa))
+            if width < cfg.min_fling_width_px or not self.reachable(np.stack([pa, pb]), geo.mask.shape).all():
+                continue
+            ends.append((pa, pb, width))
+        if not ends:
+            return []
+        wmax = max(w for _, _, w in ends)
+        out = []
+        for pa, pb, width in ends:
+            mid, d = (pa + pb) / 2, pb - pa
+            # above every centre line (bonus <= 2), the wider edge first
+            out.append(GraspAction("fling", (float(mid[0]), float(mid[1])), float(np.arctan2(d[1], d[0]) % np.pi),
+                                   width, 0.0, value=3.0 + width / wmax))
+        return out
+
+    def _inward_on_cloth(self, geo: MaskGeometry, p: np.ndarray) -> np.ndarray | None:
+        """``p`` moved ``edge_inset_px`` toward the mask centre, then further until on cloth."""
+        to_c = geo.centroid - p
+        dist = float(np.linalg.norm(to_c))
+        if dist < 1e-6:
+            return p if geo.on_cloth(p)[0] else None
+        step = to_c / dist
+        for t in np.arange(min(self.config.edge_inset_px, dist), dist, 1.0):
+            q = p + t * step
+            if geo.on_cloth(q)[0]:
+                return q
+        return None
+
     def _fling(self, geo: MaskGeometry) -> list[GraspAction]:
         cfg = self.config
         a0 = geo.principal_angle_rad

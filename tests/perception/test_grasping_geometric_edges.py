@@ -1,0 +1,41 @@
+import numpy as np
+
+from perception.grasping.geometric import GeometricGraspPolicy, line_grasp_pixels
+from perception.keypoints.heuristic import HeuristicKeypointDetector
+from perception.mask import FabricMasker
+from perception.synthetic import overhead_camera, render_flat_frame, towel_outline
+
+
+def _scene(outline):
+    frame = render_flat_frame(overhead_camera(), [outline])
+    return frame, FabricMasker().mask(frame)
+
+
+def _near(p, q, tol_px):
+    return float(np.linalg.norm(np.asarray(p) - np.asarray(q))) < tol_px
+
+
+def test_with_towel_corners_the_first_flings_hold_adjacent_corners():
+    frame, mask = _scene(towel_outline(0.5, 0.35).placed(np.deg2rad(20)))
+    kps = HeuristicKeypointDetector().detect(frame, mask, "towel")
+    corners = [kps.uv(f"corner{i}") for i in range(1, 5)]
+    assert all(c is not None for c in corners)
+    acts = GeometricGraspPolicy().candidates(frame, mask, "fling", keypoints=kps, k=12)
+    edges = [a for a in acts if a.width_px is not None]
+    assert len(edges) == 4 and acts[:4] == edges  # edge flings rank above every centre line
+    adjacent = {(0, 1), (1, 2), (2, 3), (3, 0)}
+    for a in edges:
+        p1, p2 = line_grasp_pixels(a)
+        assert mask[int(round(p1[1])), int(round(p1[0]))] and mask[int(round(p2[1])), int(round(p2[0]))]
+        i = min(range(4), key=lambda j: np.linalg.norm(corners[j] - p1))
+        j = min(range(4), key=lambda j: np.linalg.norm(corners[j] - p2))
+        assert _near(corners[i], p1, 15) and _near(corners[j], p2, 15)
+        assert (i, j) in adjacent or (j, i) in adjacent  # never a diagonal
+    # the long edge first (0.5 m vs 0.35 m)
+    assert edges[0].width_px > edges[-1].width_px * 1.2
+
+
+def test_without_keypoints_flings_are_centre_lines_only():
+    frame, mask = _scene(towel_outline(0.5, 0.35))
+    acts = GeometricGraspPolicy().candidates(frame, mask, "fling", k=12)
+    assert acts and all(a.width_px is None for a in acts)
