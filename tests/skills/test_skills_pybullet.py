@@ -5,7 +5,7 @@ import py_trees
 import pytest
 from py_trees.common import Status
 
-from benchmarks.skills import (drag_trial, fling_trial, fold_trial, make_rig, observe, pick_place_trial,
+from benchmarks.skills import (fling_trial, fold_trial, make_rig, observe, pick_place_trial,
                                run_leaf)
 from skills.fling import Fling
 from skills.params import SKILL_RESULT_KEY, LineGraspParams
@@ -42,12 +42,36 @@ def test_fold_of_a_flat_towel_along_its_midline_mirrors_the_halves():
         assert t.p90_error_m <= 0.03, t
 
 
-def test_pick_drag_on_a_tucked_sleeve_beats_pick_place_of_the_same_point():
-    # Only the comparison is asserted: the drag does not reliably raise coverage here (the
-    # stretchy simulated sleeve springs back from under the pinned body; see the benchmark).
-    t = drag_trial(0)
-    assert t.drag_status == "SUCCESS" and t.place_status == "SUCCESS", t
-    assert t.coverage_drag > t.coverage_place, t
+def test_pick_drag_on_a_tucked_sleeve_pins_one_point_and_drags_the_other_outward():
+    # The coverage comparison with pick & place (benchmark: drag ahead on 7 of 10 seeds, mean
+    # 0.692 vs 0.653, mean gain over the start ~0) is not asserted here: the self-colliding shirt
+    # is not bit-reproducible (sim.states), and single-seed outcomes flip between runs. This pins
+    # the mechanics in the real world: both grasps catch cloth, the drag runs to a target the drag
+    # distance out along centre -> point, and the arms track it within 1 cm (that the holder's
+    # joints stay fixed is checked in test_leaves_fake.py).
+    from benchmarks.skills import _tucked_grasp
+    from sim.states import InitialStates
+    from skills.pick_drag import PickDrag
+    rig = make_rig("tshirt")
+    try:
+        w = rig.world
+        InitialStates().apply(w, "tucked_sleeve", 1)
+        frame, mask = observe(w)
+        centre_px, drag_px, _ = _tucked_grasp(w, frame, mask)
+        a, b = np.array(centre_px), np.array(drag_px)
+        d = b - a
+        py_trees.blackboard.Blackboard.set("/params/pd", LineGraspParams(
+            tuple((a + b) / 2), float(np.arctan2(d[1], d[0])), float(np.linalg.norm(d))))
+        leaf = PickDrag("pick_drag", "/params/pd")
+        status, res, _ = run_leaf(leaf, rig)
+        assert status == Status.SUCCESS and res.caught_cloth, res
+        plan = leaf.last_plan
+        assert any(s.phase == "drag" for s in leaf.tracking) and leaf.max_tracking_error_m <= 0.01
+        moved = plan.drag_target_m[:2] - plan.grasp_m[plan.dragger][:2]
+        assert np.linalg.norm(moved) == pytest.approx(plan.drag_distance_m, abs=0.01)
+        assert plan.drag_distance_m >= 0.05
+    finally:
+        rig.close()
 
 
 def test_unreachable_pixel_fails_before_any_motion_in_pybullet():
