@@ -5,7 +5,7 @@
   other angles by the cloth's span; ``width_px=None`` so the grasps sit at the mask's extremes on
   the line (DextAIRity's rule, which the fling skill applies to the same mask).
 - pick_place: the mask points farthest from the centroid (one per direction), pulled outward
-  along centroid -> point.
+  along centroid -> point; a cloth off the view centre prefers pulls back toward it.
 - pick_drag (FabricFolding): one grasp holds the cloth near the mask centre, the other pulls an
   edge point away from the centre. With T-shirt keypoints the side whose sleeve is missing or
   shorter than its flat length is dragged first.
@@ -39,6 +39,10 @@ class GeometricGraspConfig:
     min_fling_width_px: float = 40.0
     pull_px: float = 40.0  # pick & place pull distance
     min_pick_separation_rad: float = np.deg2rad(30)  # between pick & place candidates around the centroid
+    # pick & place value += recentre_weight * cos(pull, toward the view centre), scaled up to full
+    # weight as the cloth's centre lies up to recentre_scale_px off the view centre
+    recentre_weight: float = 1.0
+    recentre_scale_px: float = 80.0
     min_drag_width_px: float = 60.0  # hold and drag grasps at least this far apart (arm clearance)
     # pick & drag: a sleeve shorter than this fraction of its flat length (or of the other sleeve's)
     # counts as tucked
@@ -128,7 +132,7 @@ class GeometricGraspPolicy:
         if primitive == "fling":
             acts = self._fling_edges(geo, keypoints) + self._fling(geo)
         elif primitive == "pick_place":
-            acts = self._pick_place(geo)
+            acts = self._pick_place(geo, self._view_centre(frame, geo))
         else:
             acts = self._pick_drag(geo, keypoints)
         acts.sort(key=lambda a: -a.value)
@@ -225,8 +229,22 @@ class GeometricGraspPolicy:
         return [GraspAction("fling", c, float(a), None, 0.0, value=bonus + width / wmax) for a, bonus, width in out]
 
     # ---- pick & place ----
-    def _pick_place(self, geo: MaskGeometry) -> list[GraspAction]:
+    @staticmethod
+    def _view_centre(frame: RGBDFrame | None, geo: MaskGeometry) -> np.ndarray:
+        """The pixel over the workspace centre: the overhead camera's principal point."""
+        if frame is None:
+            return np.array([(geo.w - 1) / 2, (geo.h - 1) / 2])
+        return np.array([frame.camera.cx_px, frame.camera.cy_px], dtype=float)
+
+    def _pick_place(self, geo: MaskGeometry, view_centre: np.ndarray) -> list[GraspAction]:
         cfg = self.config
+        # A cloth off the workspace centre is pulled back toward it: pulling outward on its far
+        # side walks it out of the arms' reach and the camera's view (seen: crumpled towel seed 0,
+        # two pulls toward the image's bottom edge, then no fling grasp reachable).
+        off = view_centre - geo.centroid
+        off_norm = float(np.linalg.norm(off))
+        toward = off / off_norm if off_norm > 1e-6 else np.zeros(2)
+        pull_weight = cfg.recentre_weight * min(1.0, off_norm / max(cfg.recentre_scale_px, 1e-6))
         contours, _ = cv2.findContours(geo.mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         pts = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(float)
         rel = pts - geo.centroid
@@ -246,7 +264,7 @@ class GeometricGraspPolicy:
             if not self.reachable(np.stack([pick, place]), geo.mask.shape).all():
                 continue
             out.append(GraspAction("pick_place", (float(pick[0]), float(pick[1])), float(np.arctan2(d[1], d[0])),
-                                   cfg.pull_px, 0.0, value=float(dist[i] / dmax)))
+                                   cfg.pull_px, 0.0, value=float(dist[i] / dmax + pull_weight * (d @ toward))))
             if len(chosen) >= int(2 * np.pi / cfg.min_pick_separation_rad):
                 break
         return out

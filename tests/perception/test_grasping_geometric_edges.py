@@ -39,3 +39,14 @@ def test_without_keypoints_flings_are_centre_lines_only():
     frame, mask = _scene(towel_outline(0.5, 0.35))
     acts = GeometricGraspPolicy().candidates(frame, mask, "fling", k=12)
     assert acts and all(a.width_px is None for a in acts)
+
+
+def test_pick_place_on_an_off_centre_cloth_pulls_back_toward_the_view_centre():
+    # a towel 0.25 m toward world -y (image bottom): the best pull must not point further down
+    frame, mask = _scene(towel_outline(0.4, 0.3).placed(0.0, (0.0, -0.25)))
+    acts = GeometricGraspPolicy().candidates(frame, mask, "pick_place", k=4)
+    assert all(np.sin(a.angle_rad) < 0 for a in acts)  # image v decreases: toward the centre
+    centred = _scene(towel_outline(0.4, 0.3).placed(np.deg2rad(10)))
+    # centred, no pull direction is favoured: the farthest corners still rank first either way
+    acts = GeometricGraspPolicy().candidates(*centred, "pick_place", k=4)
+    assert {np.sign(np.sin(a.angle_rad)) for a in acts[:4]} == {-1.0, 1.0}
