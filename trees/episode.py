@@ -7,7 +7,8 @@ skill refused before moving (unreachable, clearance) is logged but not counted.
 
 A *failure* is an executed attempt whose skill failed, or an attempt that could not start (no
 grasp candidate left, fold keypoints missing); three in a row end the episode. In the unfold loop
-every failed attempt falls back to the next-best candidate of the same choice; a refused plan only
+every failed attempt the robot did not move for falls back to the next-best candidate of the same
+choice (an executed failure moved the cloth, so the loop observes and chooses again); a refused plan only
 counts as a failure when it was the choice's last candidate (the whole choice was unreachable), and
 is remembered until the robot next moves, because the unchanged scene would refuse it again.
 """
@@ -170,7 +171,10 @@ class RecordAttempt(py_trees.decorators.Decorator):
             self.feedback_message = "attempt succeeded"
             return Status.SUCCESS
         left = self._candidates_left() if self.candidate_fallback else 0
-        self.bb.set(FALLBACK_KEY, left > 0)
+        # The candidates were chosen on the observation before this attempt: once the robot has
+        # moved the cloth they are stale (crumpled T-shirt seed 0: a missed grasp dragged the
+        # shirt, then three old candidates were refused as off the cloth or out of reach).
+        self.bb.set(FALLBACK_KEY, left > 0 and not executed)
         if not (ran and not executed and left > 0):
             self.bb.set(FAILURES_IN_ROW_KEY, _get(self.bb, FAILURES_IN_ROW_KEY, 0) + 1)
         self.bb.set(FAILURE_REASON_KEY, reason)

@@ -77,9 +77,9 @@ def test_budget_of_actions_ends_with_failure_and_reason():
     assert "action budget spent: 20 of 20" in BB.get(FAILURE_REASON_KEY)
 
 
-def test_failed_attempt_falls_back_to_next_best_candidate():
+def test_refused_attempt_falls_back_to_next_best_candidate():
     world = FakeWorld(coverage=0.3)
-    world.script("fling", "unreachable: left arm", "no cloth grasped: right")
+    world.script("fling", "refused: unreachable left arm", "refused: clearance")
     policy = FakeGraspPolicy()
     root = build(world, policy)
     run_tree(root, world)
@@ -89,7 +89,19 @@ def test_failed_attempt_falls_back_to_next_best_candidate():
     assert policy.asked[0] == "fling" and len(policy.asked) == len(world.calls) - 2
     log = BB.get(ACTION_LOG_KEY)
     assert [r.success for r in log[:3]] == [False, False, True]
-    assert log[0].reason == "unreachable: left arm"
+    assert log[0].reason == "refused: unreachable left arm"
+
+
+def test_executed_failure_chooses_again_on_the_new_observation():
+    # The robot moved the cloth: the old candidates are stale, so the loop asks the policy again.
+    world = FakeWorld(coverage=0.3)
+    world.script("fling", "no cloth grasped: left", "no cloth grasped: right")
+    policy = FakeGraspPolicy()
+    root = build(world, policy)
+    run_tree(root, world)
+    assert root.status == Status.SUCCESS
+    assert len(policy.asked) == len(world.calls)
+    assert [params.center_px[0] for _, _, params in world.calls[:3]] == [10.0, 10.0, 10.0]
 
 
 def test_refused_plans_are_logged_but_not_counted_as_actions():
@@ -109,11 +121,12 @@ def test_a_refusal_with_candidates_left_is_not_a_failure_in_a_row():
     world.script("fling", "no cloth grasped: x", "refused: y", "no cloth grasped: z", True)
     root = build(world)
     run_tree(root, world)
-    # Executed failure (1), refusal with candidates left (still 1), executed failure (2), success.
+    # Executed failure (1, choose again), refusal with candidates left (still 1, next-best),
+    # executed failure (2, choose again), success.
     assert root.status == Status.SUCCESS
     log = BB.get(ACTION_LOG_KEY)
     assert [r.success for r in log[:4]] == [False, False, False, True]
-    assert [r.params.center_px[0] for r in log[:4]] == [10.0, 11.0, 12.0, 13.0]
+    assert [r.params.center_px[0] for r in log[:4]] == [10.0, 10.0, 11.0, 10.0]
 
 
 def test_refused_candidates_are_not_proposed_again_until_the_cloth_moves():
