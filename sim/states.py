@@ -37,7 +37,11 @@ _RNG_STREAM = 1
 
 
 def default_cache_dir() -> Path:
-    return Path(os.path.expanduser("~")) / ".cache" / "fabricfold" / "states"
+    """``$FABRICFOLD_CACHE_DIR/states`` if set (CI points it at an empty folder to prove a cold
+    start works), else ``~/.cache/fabricfold/states``."""
+    root = os.environ.get("FABRICFOLD_CACHE_DIR")
+    base = Path(root) if root else Path(os.path.expanduser("~")) / ".cache" / "fabricfold"
+    return base / "states"
 
 
 @dataclass(frozen=True)
