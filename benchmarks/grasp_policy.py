@@ -50,6 +50,19 @@ def _policy(name: str, weights: str, threads: int = 1):
 
 
 def run_trial(trial: Trial) -> dict:
+    """One trial; a simulator failure (cloth explosion, fall-through) is stored as the trial's
+    ``error`` and the trial is left out of the means (the summary counts such trials)."""
+    from kinematics.errors import FabricFoldError
+
+    try:
+        return _run_trial(trial)
+    except FabricFoldError as e:
+        result = {**asdict(trial), "error": f"{type(e).__name__}: {e}"[:300]}
+        trial.path.write_text(json.dumps(result, indent=1))
+        return result
+
+
+def _run_trial(trial: Trial) -> dict:
     import torch
 
     from executive.cell import CellRequest, build_sim_cell
@@ -117,6 +130,9 @@ def compare(args) -> int:
     if todo:
         with ProcessPoolExecutor(args.workers) as pool:
             for r in pool.map(run_trial, todo):
+                if "error" in r:
+                    print(f"{r['policy']:9s} {r['fabric']:6s} seed {r['seed']:2d}: {r['error']}", flush=True)
+                    continue
                 print(f"{r['policy']:9s} {r['fabric']:6s} seed {r['seed']:2d}: coverage "
                       + " -> ".join(f"{c:.3f}" for c in r["coverage_curve"]) + f" ({r['wall_s']:.0f} s)", flush=True)
     print(summarise(out, trials))
@@ -127,10 +143,14 @@ def summarise(out: Path, trials: list[Trial]) -> str:
     rows = ["| fabric | policy | seeds | coverage before | coverage after N (Eq. 1, mean ± std) "
             "| mesh coverage after |",
             "|---|---|---|---|---|---|"]
-    by = {}
+    by, errors = {}, []
     for t in trials:
         if t.path.exists():
-            by.setdefault((t.fabric, t.policy), []).append(json.loads(t.path.read_text()))
+            r = json.loads(t.path.read_text())
+            if "error" in r:
+                errors.append(f"{t.policy} {t.fabric} seed {t.seed}: {r['error'][:100]}")
+            else:
+                by.setdefault((t.fabric, t.policy), []).append(r)
     for (fabric, policy), rs in sorted(by.items()):
         final = np.array([r["coverage_final"] for r in rs])
         init = np.array([r["coverage_curve"][0] for r in rs])
@@ -138,6 +158,7 @@ def summarise(out: Path, trials: list[Trial]) -> str:
         rows.append(f"| {fabric} | {policy} | {len(rs)} (seeds {sorted(r['seed'] for r in rs)}) | {init.mean():.3f} | "
                     f"{final.mean():.3f} ± {final.std():.3f} | {mesh.mean():.3f} |")
     rows.append("")
+    rows.append(f"Trials left out (simulator failure): {len(errors)}" + "".join(f"\n- {e}" for e in errors))
     rows.append("Paired on the seeds both policies finished (same initial states):")
     for fabric in sorted({f for f, _ in by}):
         runs = {p: {r["seed"]: r for r in by.get((fabric, p), [])} for p in POLICIES}
@@ -147,8 +168,12 @@ def summarise(out: Path, trials: list[Trial]) -> str:
             continue
         g = np.array([runs["geometric"][s]["coverage_final"] for s in common])
         lrn = np.array([runs["learned"][s]["coverage_final"] for s in common])
+        g0 = np.array([runs["geometric"][s]["coverage_curve"][0] for s in common])
+        l0 = np.array([runs["learned"][s]["coverage_curve"][0] for s in common])
         rows.append(f"- {fabric}: {len(common)} seeds {common}: geometric {g.mean():.3f}, learned {lrn.mean():.3f} "
-                    f"(learned - geometric {np.mean(lrn - g):+.3f}, learned better on {int(np.sum(lrn > g))})")
+                    f"(learned - geometric {np.mean(lrn - g):+.3f}, learned better on {int(np.sum(lrn > g))}); "
+                    f"initial coverage geometric {g0.mean():.3f} vs learned {l0.mean():.3f} (differs where the "
+                    f"simulator regenerated a seed's state)")
     return "\n".join(rows)
 
 

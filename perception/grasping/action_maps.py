@@ -44,7 +44,7 @@ class ActionMapConfig:
     place_offset_px: int = 8  # view px from pick to place
     # line grasps narrower than this (image px; 512 px/m at the workspace) put the grippers into
     # each other: such scales are invalid for that observation (fling, pick_drag)
-    min_fling_width_px: float = 100.0
+    min_fling_width_px: float = 60.0
     min_drag_width_px: float = 60.0
     # grasp this far inside the mask edge (image px), so the fingers close on cloth, not beside it
     edge_inset_px: int = 4
@@ -109,10 +109,15 @@ def _affine(center_px: np.ndarray, zoom: float, scale: float, theta_rad: float, 
 
 
 def view_frame(mask: np.ndarray, config: ActionMapConfig) -> tuple[np.ndarray, float]:
-    """(centre (2,), zoom k) of the views for this mask: its bounding square x margin."""
-    vs, us = np.nonzero(mask)
-    if len(us) == 0:
+    """(centre (2,), zoom k) of the views for this mask: its bounding square x margin. Specks far
+    from the cloth (a gripper's fingertip the masker let through) would blow the square up to the
+    whole image, so only components of at least a tenth of the largest one's area count."""
+    if not mask.any():
         raise PerceptionError("fabric mask is empty: no views to score")
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    keep = 1 + np.flatnonzero(areas >= 0.1 * areas.max())
+    vs, us = np.nonzero(np.isin(labels, keep))
     center = np.array([(us.min() + us.max()) / 2.0, (vs.min() + vs.max()) / 2.0])
     side = max(float(us.max() - us.min() + 1), float(vs.max() - vs.min() + 1)) * config.margin
     return center, config.view_px / max(side, config.min_side_px)

@@ -145,3 +145,16 @@ def test_grasps_keep_the_edge_inset_from_the_mask_border():
     for act, _ in found:
         u, v = (int(round(c)) for c in act.center_px)
         assert inner[v, u], act.center_px
+
+
+def test_specks_far_from_the_cloth_do_not_widen_the_views():
+    from perception.grasping.action_maps import view_frame
+
+    cfg = ActionMapConfig()
+    _, mask = _scene(250, 350, 200, 280)
+    centre, zoom = view_frame(mask, cfg)
+    specked = mask.copy()
+    specked[230:240, 50:55] = specked[230:240, 580:585] = True  # two fingertips at the image sides
+    centre2, zoom2 = view_frame(specked, cfg)
+    assert np.allclose(centre, centre2) and zoom == pytest.approx(zoom2)
+    assert zoom == pytest.approx(cfg.view_px / (100 * cfg.margin))
