@@ -87,6 +87,10 @@ class UnfoldConfig:
     # (trees.validity): a mask-only policy proposes many the arms cannot execute.
     candidate_oversample: int = 4
     validity: ActionValidityConfig = field(default_factory=ActionValidityConfig)
+    # When the drawn primitive has no valid grasp (a pile too small for two grasps 0.17 m apart),
+    # try these instead, in order. Only in the "multi" policy: the baselines stay single-primitive.
+    primitive_fallbacks: dict[str, tuple[str, ...]] = field(
+        default_factory=lambda: {"fling": ("pick_place",), "pick_drag": ("pick_place",), "pick_place": ()})
     # Keypoints the gate needs detected; None = every keypoint of the fabric (the fold uses them all).
     required_keypoints: tuple[str, ...] | None = None
     # Eq. 4 pairs per fabric. The paper defines K_ss for the T-shirt's shoulder/sleeve; a towel has
@@ -99,6 +103,10 @@ class UnfoldConfig:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ConfigError(f"{name} must be a positive integer, got {v!r}")
+        for k, v in self.primitive_fallbacks.items():
+            bad = [p for p in (k, *v) if p not in ("fling", "pick_place", "pick_drag")]
+            if bad:
+                raise ConfigError(f"primitive_fallbacks names unknown primitives {bad}")
         unknown = set(self.same_side_pairs) - set(FABRICS)
         if unknown:
             raise ConfigError(f"same_side_pairs for unknown fabrics {sorted(unknown)}")

@@ -3,6 +3,7 @@ chosen primitive, turn a candidate into the skill's parameters, fall back to the
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import py_trees
 from py_trees.common import Access, Status
@@ -47,7 +48,8 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
     candidate pointer; UseCandidate reports an empty list as a failed attempt."""
 
     def __init__(self, name: str, policy: GraspPolicy, k: int, oversample: int = 1,
-                 validity: ActionValidity | None = None, validity_config: ActionValidityConfig | None = None):
+                 validity: ActionValidity | None = None, validity_config: ActionValidityConfig | None = None,
+                 fallbacks: dict[str, tuple[str, ...]] | None = None):
         """``validity`` filters the proposals; when None and ``validity_config`` is given, it is
         built in ``setup`` from the ``dual_arm`` the skills get (no dual_arm: no filtering)."""
         super().__init__(name=name)
@@ -56,18 +58,41 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         self.oversample = oversample
         self.validity = validity
         self.validity_config = validity_config
+        self.fallbacks = fallbacks or {}
         self.bb = self.attach_blackboard_client(name=name)
         for key in (OBS_FRAME_KEY, OBS_MASK_KEY, OBS_KEYPOINTS_KEY, PRIMITIVE_KEY, REFUSED_KEY):
             self.bb.register_key(key, access=Access.READ)
         for key in (CANDIDATES_KEY, CANDIDATE_INDEX_KEY, FAILURE_REASON_KEY, SKIPPED_KEY, INVALID_KEY):
             self.bb.register_key(key, access=Access.WRITE)
+        # written only when falling back to another primitive (the choice records which)
+        self.bb.register_key(PRIMITIVE_KEY, access=Access.WRITE)
 
     def setup(self, **kwargs) -> None:
         if self.validity is None and self.validity_config is not None and kwargs.get("dual_arm") is not None:
             self.validity = ActionValidity.from_dual_arm(kwargs["dual_arm"], self.validity_config)
 
     def update(self) -> Status:
-        primitive = self.bb.get(PRIMITIVE_KEY).primitive
+        choice = self.bb.get(PRIMITIVE_KEY)
+        tried = []
+        for primitive in (choice.primitive, *self.fallbacks.get(choice.primitive, ())):
+            fresh, n_proposed, n_refused, invalid = self._candidates_for(primitive)
+            tried.append(f"{primitive}: {len(fresh)} of {n_proposed} proposed "
+                         f"({n_refused} already refused, {len(invalid)} invalid)")
+            if fresh:
+                break
+        if fresh and primitive != choice.primitive:
+            self.bb.set(PRIMITIVE_KEY, replace(choice, primitive=primitive, fallback_from=choice.primitive))
+        elif not fresh:
+            primitive = choice.primitive  # report the drawn primitive's own emptiness
+            fresh, n_proposed, n_refused, invalid = self._candidates_for(primitive)
+        self.bb.set(CANDIDATES_KEY, tuple(fresh))
+        self.bb.set(CANDIDATE_INDEX_KEY, 0)
+        self.bb.set(SKIPPED_KEY, n_refused)
+        self.bb.set(INVALID_KEY, f"{len(invalid)} invalid, first: {invalid[0]}" if invalid else "")
+        self.feedback_message = "; ".join(tried)
+        return Status.SUCCESS
+
+    def _candidates_for(self, primitive: str):
         frame, mask = self.bb.get(OBS_FRAME_KEY), self.bb.get(OBS_MASK_KEY)
         try:
             proposed = self.policy.candidates(frame, mask, primitive, keypoints=self.bb.get(OBS_KEYPOINTS_KEY),
@@ -83,13 +108,7 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
                    if p == primitive}
         untried = [a for a in proposed if _params_or_none(a) not in refused]
         fresh, invalid = filter_valid(self.validity, frame, mask, untried, self.k)
-        self.bb.set(CANDIDATES_KEY, tuple(fresh))
-        self.bb.set(CANDIDATE_INDEX_KEY, 0)
-        self.bb.set(SKIPPED_KEY, len(proposed) - len(untried))
-        self.bb.set(INVALID_KEY, f"{len(invalid)} invalid, first: {invalid[0]}" if invalid else "")
-        self.feedback_message = (f"{len(fresh)} {primitive} candidates of {len(proposed)} proposed "
-                                 f"({len(proposed) - len(untried)} already refused, {len(invalid)} invalid)")
-        return Status.SUCCESS
+        return fresh, len(proposed), len(proposed) - len(untried), invalid
 
 
 class FallbackCandidateLeft(py_trees.behaviour.Behaviour):

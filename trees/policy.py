@@ -94,6 +94,8 @@ class PrimitiveChoice:
     fling_probability: float
     drag_side: str | None = None
     same_side: tuple[SameSideMeasure, ...] = ()
+    # set when the chosen primitive had no valid grasp and this one was used instead
+    fallback_from: str | None = None
 
 
 def choose_primitive(coverage: float, keypoints: KeypointSet | None, camera: PinholeCamera | None,

@@ -5,7 +5,7 @@ from py_trees.common import Status
 
 from fakes import (FakeBackend, FakeCoverage, FakeGraspPolicy, FakeWorld, fake_leaves, fake_perception, flat_tshirt_uv,
                    run_tree)
-from trees.config import TreeConfig, UnfoldConfig, tshirt_same_side_pairs
+from trees.config import PrimitivePolicyConfig, TreeConfig, UnfoldConfig, tshirt_same_side_pairs
 from trees.builtin import fold_towel, fold_tshirt, unfold
 from trees.keys import ACTION_LOG_KEY, ACTIONS_KEY, FAILURE_REASON_KEY, PRIMITIVE_KEY
 
@@ -132,7 +132,7 @@ def test_a_refusal_with_candidates_left_is_not_a_failure_in_a_row():
 def test_refused_candidates_are_not_proposed_again_until_the_cloth_moves():
     world = FakeWorld(coverage=0.3)
     world.script("fling", *["refused: clearance"] * 5)
-    root = build(world)
+    root = build(world, primitive_fallbacks={})  # the refusal memory alone
     run_tree(root, world)
     # All five refused (1 failure); the next two draws find nothing new (2, 3): episode over.
     assert root.status == Status.FAILURE
@@ -154,7 +154,7 @@ def test_refused_memory_is_cleared_by_an_executed_action():
 def test_a_choice_with_its_only_candidate_refused_is_a_failure():
     world = FakeWorld(coverage=0.3)
     world.script("fling", "refused: a")
-    root = build(world, FakeGraspPolicy(n=1))
+    root = build(world, FakeGraspPolicy(n=1), primitive_fallbacks={})
     run_tree(root, world)
     # Refused (1); the scene is unchanged, so the next draws find nothing new (2, 3).
     assert root.status == Status.FAILURE
@@ -184,12 +184,30 @@ def test_a_success_resets_the_failure_count():
 
 def test_no_candidates_counts_as_failure_not_action():
     world = FakeWorld(coverage=0.3)
-    root = build(world, FakeGraspPolicy(empty_for=("fling",)))
+    root = build(world, FakeGraspPolicy(empty_for=("fling", "pick_place")))
     run_tree(root, world)
     assert root.status == Status.FAILURE
     assert world.calls == []
     assert BB.get(ACTIONS_KEY) == 0
     assert "no valid fling grasp candidate" in BB.get(FAILURE_REASON_KEY)
+
+
+def test_a_fling_without_valid_grasps_falls_back_to_pick_place():
+    world = FakeWorld(coverage=0.3)
+    root = build(world, FakeGraspPolicy(empty_for=("fling",)))
+    run_tree(root, world)
+    assert root.status == Status.SUCCESS
+    assert skills_called(world)[0] == "pick_place"
+    assert BB.get(ACTION_LOG_KEY)[0].primitive == "pick_place"
+
+
+def test_single_primitive_baselines_do_not_fall_back():
+    world = FakeWorld(coverage=0.3)
+    cfg = TreeConfig(seed=0, unfold=UnfoldConfig(policy=PrimitivePolicyConfig(mode="fling")))
+    root = unfold(fabric=world.fabric, config=cfg, leaves=fake_leaves(world),
+                  perception=fake_perception(world, FakeGraspPolicy(empty_for=("fling",))))
+    run_tree(root, world)
+    assert root.status == Status.FAILURE and world.calls == []
 
 
 def _first_quasi_static_seed(coverage):
