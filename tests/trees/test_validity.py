@@ -183,3 +183,29 @@ def test_all_invalid_fails_with_the_reason():
     assert reader.get(CANDIDATES_KEY) == ()
     assert "no valid fling grasp candidate" in reader.get(FAILURE_REASON_KEY)
     assert "apart" in reader.get(FAILURE_REASON_KEY)
+
+
+def test_from_dual_arm_uses_the_cell_layout():
+    from kinematics.dual_arm import DualArm
+
+    v = ActionValidity.from_dual_arm(DualArm())
+    assert v.bases_m["left"][0] == pytest.approx(-0.6, abs=1e-6)
+    assert v.bases_m["right"][0] == pytest.approx(0.6, abs=1e-6)
+
+
+def test_fallback_choice_records_what_was_drawn():
+    narrow = [GraspAction("fling", px(0.0, 0.0), 0.0, F * 0.08, value=1.0)]
+    pp = [GraspAction("pick_place", px(0.2, 0.0), 0.0, F * 0.1)]
+    frame, mask = cloth(-0.25, 0.25, -0.2, 0.2)
+    bb = py_trees.blackboard.Client(name="test")
+    for key in (OBS_FRAME_KEY, OBS_MASK_KEY, OBS_KEYPOINTS_KEY, PRIMITIVE_KEY):
+        bb.register_key(key, access=py_trees.common.Access.WRITE)
+    bb.set(OBS_FRAME_KEY, frame)
+    bb.set(OBS_MASK_KEY, mask)
+    bb.set(OBS_KEYPOINTS_KEY, None)
+    bb.set(PRIMITIVE_KEY, PrimitiveChoice("fling", 0.3, 0.99))
+    choose = ChooseGrasps(name="choose", policy=ListPolicy(narrow + pp), k=2, oversample=2, validity=V,
+                          fallbacks={"fling": ("pick_place",)})
+    choose.tick_once()
+    assert bb.get(PRIMITIVE_KEY).primitive == "pick_place"
+    assert bb.get(PRIMITIVE_KEY).fallback_from == "fling"
