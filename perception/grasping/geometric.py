@@ -1,9 +1,9 @@
 """A geometric grasp-policy baseline from the fabric mask (and keypoints), no learning.
 
 - fling: with keypoints, both ends of one garment edge first (adjacent towel corners, the
-  T-shirt's shoulders or hem corners); then lines through the mask centroid, the principal axis
-  first, then its perpendicular, then other angles by the cloth's span; the grasps sit at the mask's extremes on the line
-  (DextAIRity's rule), ``fling_inset_px`` inside, given as an explicit width.
+  T-shirt's shoulders or hem corners); then lines through the mask centroid, the principal axis first, then its perpendicular, then
+  other angles by the cloth's span; ``width_px=None`` so the grasps sit at the mask's extremes on
+  the line (DextAIRity's rule, which the fling skill applies to the same mask).
 - pick_place: the mask points farthest from the centroid (one per direction), pulled outward
   along centroid -> point; a cloth off the view centre prefers pulls back toward it.
 - pick_drag (FabricFolding): one grasp holds the cloth near the mask centre, the other pulls an
@@ -36,10 +36,6 @@ Reachability = Union[np.ndarray, Callable[[np.ndarray], np.ndarray], None]
 class GeometricGraspConfig:
     n_fling_angles: int = 8  # angles tried over [0, pi) besides the principal axis and its normal
     edge_inset_px: float = 4.0  # grasp this far inside the mask edge, so the fingers close on cloth
-    # Fling grasps sit deeper inside: the sim pinches the nodes within 2 cm of the pads and the
-    # T-shirt mesh's nodes are ~2.5-3 cm apart, so grasps 3 px (~6 mm) inside a pile's outline
-    # closed on nothing (crumpled T-shirt seeds 0-4: 9 of 9 executed flings missed).
-    fling_inset_px: float = 10.0
     min_fling_width_px: float = 40.0
     pull_px: float = 40.0  # pick & place pull distance
     min_pick_separation_rad: float = np.deg2rad(30)  # between pick & place candidates around the centroid
@@ -194,13 +190,13 @@ class GeometricGraspPolicy:
         return out
 
     def _inward_on_cloth(self, geo: MaskGeometry, p: np.ndarray) -> np.ndarray | None:
-        """``p`` moved ``fling_inset_px`` toward the mask centre, then further until on cloth."""
+        """``p`` moved ``edge_inset_px`` toward the mask centre, then further until on cloth."""
         to_c = geo.centroid - p
         dist = float(np.linalg.norm(to_c))
         if dist < 1e-6:
             return p if geo.on_cloth(p)[0] else None
         step = to_c / dist
-        for t in np.arange(min(self.config.fling_inset_px, dist), dist, 1.0):
+        for t in np.arange(min(self.config.edge_inset_px, dist), dist, 1.0):
             q = p + t * step
             if geo.on_cloth(q)[0]:
                 return q
@@ -216,22 +212,21 @@ class GeometricGraspPolicy:
         out, widths = [], []
         for a, bonus in angles:
             d = _unit(a)
-            p1, p2 = geo.ray_extreme(geo.centroid, -d, cfg.fling_inset_px), geo.ray_extreme(geo.centroid, d,
-                                                                                            cfg.fling_inset_px)
+            p1, p2 = geo.ray_extreme(geo.centroid, -d, cfg.edge_inset_px), geo.ray_extreme(geo.centroid, d,
+                                                                                           cfg.edge_inset_px)
             if p1 is None or p2 is None:
                 continue
             width = float(np.linalg.norm(p2 - p1))
             if width < cfg.min_fling_width_px or not self.reachable(np.stack([p1, p2]), geo.mask.shape).all():
                 continue
             widths.append(width)
-            out.append((a, bonus, width, (p1 + p2) / 2))
+            out.append((a, bonus, width))
         if not out:
             return []
         wmax = max(widths)
-        # principal axis, then its normal, then the rest by span: bonus dominates, span breaks ties.
-        # An explicit width (not None = the skill's own 3 px extremes) carries the deeper inset.
-        return [GraspAction("fling", (float(m[0]), float(m[1])), float(a), width, 0.0, value=bonus + width / wmax)
-                for a, bonus, width, m in out]
+        c = (float(geo.centroid[0]), float(geo.centroid[1]))
+        # principal axis, then its normal, then the rest by span: bonus dominates, span breaks ties
+        return [GraspAction("fling", c, float(a), None, 0.0, value=bonus + width / wmax) for a, bonus, width in out]
 
     # ---- pick & place ----
     @staticmethod

@@ -27,14 +27,13 @@ def test_fling_first_candidate_is_the_principal_axis_and_grasps_lie_on_cloth():
     assert [a.value for a in acts] == sorted((a.value for a in acts), reverse=True)
     # the long side is at 30 deg counter-clockwise in the world = -30 deg in the image (v down)
     assert abs(((acts[0].angle_rad - np.deg2rad(-30)) + np.pi / 2) % np.pi - np.pi / 2) < np.deg2rad(2)
-    # explicit widths: the grasps sit fling_inset_px (10 px) inside the mask extremes (the skill's
-    # own width=None rule insets only 3 px, too little to catch a node of a coarse mesh)
+    assert acts[0].width_px is None
     for a in acts:
-        p1, p2 = line_grasp_pixels(a)
+        p1, p2 = line_grasp_pixels(a, mask, inset_px=4)
         assert _on(mask, p1) and _on(mask, p2)
-    # the principal-axis grasps span the long side (0.6 m = 300 px at 1.2 m / 600 px) less 2 insets
-    p1, p2 = line_grasp_pixels(acts[0])
-    assert np.linalg.norm(p2 - p1) == pytest.approx(300 - 2 * 10, abs=6)
+    # the principal-axis grasps span the long side (0.6 m = 300 px at 1.2 m / 600 px)
+    p1, p2 = line_grasp_pixels(acts[0], mask)
+    assert np.linalg.norm(p2 - p1) == pytest.approx(300, abs=6)
 
 
 def test_reachability_image_filters_candidates():
