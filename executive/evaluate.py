@@ -144,17 +144,20 @@ def _mean_curve(curves: list[list[float]], length: int | None = None) -> list[fl
 def markdown_table(stats: dict, meta: dict, after_n: int) -> str:
     lines = [f"### {meta['fabric']} from `{meta['init']}` — task `{meta['task']}`, {meta['trials']} trials per "
              f"policy, at most {meta['max_actions']} actions, S1 = {meta['s1']}",
-             "", f"| Policy | Trials | Initial cov. | Cov. after {after_n} | Final cov. | Fold success | Actions | "
+             "", f"| Policy | Trials | Initial cov. | Cov. after {after_n} | Final cov. | Unfolded cov. | Fold success | Actions | "
                  "Primitives used (unfold) | Sim s / trial | Wall s / trial |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for policy, s in stats.items():
         used = ", ".join(f"{k} {v}" for k, v in sorted(s["primitives_used"].items())) or "—"
         fold = "—" if meta["task"] == "unfold" else f"{s['fold_success_rate']:.2f}"
         lines.append(f"| {POLICY_LABELS[policy]} | {s['trials']} | {s['coverage_initial_mean']:.3f} | "
                      f"{s[f'coverage_after_{after_n}_mean']:.3f} ± {s[f'coverage_after_{after_n}_std']:.3f} | "
-                     f"{s['coverage_final_mean']:.3f} ± {s['coverage_final_std']:.3f} | {fold} | "
+                     f"{s['coverage_final_mean']:.3f} ± {s['coverage_final_std']:.3f} | "
+                     f"{s['coverage_unfolded_mean']:.3f} | {fold} | "
                      f"{s['actions_mean']:.1f} | {used} | {s['sim_time_s_mean']:.0f} | {s['wall_time_s_mean']:.0f} |")
-    lines += ["", f"Command: `{meta['command']}`", ""]
+    lines += ["", "Final cov. is measured after the last action (after folding, for the fold task); Unfolded cov. is "
+              "the coverage when the fold sequence started (the final coverage if it never started).",
+              "", f"Command: `{meta['command']}`", ""]
     return "\n".join(lines)
 
 
