@@ -27,6 +27,7 @@ from trees.deps import default_skill_leaves
 from trees.grasps import to_skill_params
 from trees.policy import choose_primitive
 from trees.registry import factory
+from trees.validity import ActionValidity, filter_valid
 
 
 def _ms(samples):
@@ -45,6 +46,7 @@ def decision_latency(fabric: str, init: str, seeds, repeats: int) -> None:
         try:
             world = cell.backend
             cfg = cell.tree_config(config, fabric)
+            validity = ActionValidity.from_dual_arm(cell.setup_kwargs["dual_arm"], cfg.unfold.validity)
             skill_leaves = {p: leaves.for_primitive(p)(f"bench {p}", f"/bench/{p}") for p in
                             ("fling", "pick_place", "pick_drag")}
             for leaf in skill_leaves.values():
@@ -59,8 +61,11 @@ def decision_latency(fabric: str, init: str, seeds, repeats: int) -> None:
                 t2 = time.perf_counter()
                 choice = choose_primitive(cov, kps, frame.camera, cfg.unfold.pairs_for(fabric), rng,
                                           cfg.unfold.policy)
-                cands = perception.grasp_policy.candidates(frame, mask, choice.primitive, keypoints=kps,
-                                                           k=cfg.unfold.grasp_candidates)
+                # As trees.grasps.ChooseGrasps does: oversample, then keep the first k valid.
+                k = cfg.unfold.grasp_candidates
+                proposed = perception.grasp_policy.candidates(frame, mask, choice.primitive, keypoints=kps,
+                                                              k=k * cfg.unfold.candidate_oversample)
+                cands, _ = filter_valid(validity, frame, mask, proposed, k)
                 t3 = time.perf_counter()
                 planned = False
                 for cand in cands:  # the tree's fallback: next-best candidate when a plan is refused
@@ -80,7 +85,7 @@ def decision_latency(fabric: str, init: str, seeds, repeats: int) -> None:
     print(f"decision latency, {fabric} from {init}, seeds {list(seeds)} x {repeats}:")
     for k, v in stages.items():
         label = {"render": "render (sim camera, not part of the decision)", "observe": "observe (mask, coverage, "
-                 "keypoints)", "policy": "policy (Eq. 3/4 + grasp candidates)", "plan": "skill plan (IK, Ruckig, "
+                 "keypoints)", "policy": "policy (Eq. 3/4 + grasp candidates + validity)", "plan": "skill plan (IK, Ruckig, "
                  "clearance, fallbacks)", "decision": "decision total (observe + policy + plan)"}[k]
         print(f"  {label:58s} {_ms(v)}")
     print(f"  outcomes: {outcomes}")
