@@ -52,16 +52,14 @@ class TrialSpec:
 
 def run_trial(spec: TrialSpec) -> dict:
     """Runs one episode in this (worker) process and returns its summary with the trial's spec."""
-    from executive.run import main
+    from dataclasses import replace
+
+    from executive.run import default_services, main
 
     spec.out_dir.mkdir(parents=True, exist_ok=True)
     log = (spec.out_dir / "run.log").open("w", encoding="utf-8")
     t0 = time.perf_counter()
     try:
-        from dataclasses import replace
-
-        from executive.run import default_services
-
         services = replace(default_services(), emit=lambda line: print(line, file=log, flush=True))
         rc = main(spec.argv(), services)
     finally:

@@ -88,11 +88,10 @@ def towel_fold_lines(flat_xy: np.ndarray, kp: Mapping[str, int]) -> list[list[Fo
             first = FoldLine(tuple(centre), tuple(first_line), s1)
             # Quarter: the second line is perpendicular through the centre.
             variants.append([first, FoldLine(tuple(centre), tuple(first_normal), s2)])
-            # Strip: parallel, through the middle of the remaining half (a quarter of the way across).
-            # The remaining half lies on the side opposite the carried one (-s1).
-            span = abs(np.dot(c["corner4"] - c["corner1"], n)) if first_normal is axis_b else \
-                abs(np.dot(c["corner2"] - c["corner1"], n))
-            offset = -s1 * _side_sign(first_line, n) * span / 4
+            # Strip: parallel, through the middle of the remaining half (a quarter of the way across
+            # the towel, whose extent across the first line is |first_normal|), on the side
+            # opposite the carried one (-s1).
+            offset = -s1 * _side_sign(first_line, n) * np.linalg.norm(first_normal) / 4
             variants.append([first, FoldLine(tuple(centre + offset * n), tuple(first_line), s2)])
     return variants
 
