@@ -28,7 +28,9 @@ def test_tiny_overfit_on_rendered_towels(tmp_path):
     assert len(items) == 6
     net = KeypointUNet(cfg)
     before = evaluate(net, items, cfg, min_confidence=0.0, min_peak_mass=0.0)
-    hist = train(net, items, TrainConfig(epochs=50, batch_size=6, lr=1e-2, bf16=True, seed=0))
+    # fp32 and 80 epochs: with bf16 and 50 epochs one corner stayed unconverged on the CI machine's CPU
+    # (mean 13.9 px, median 4.0 px); here 3 seeds x {fp32, bf16} at 80 epochs all land at 2.5-3.6 px
+    hist = train(net, items, TrainConfig(epochs=80, batch_size=6, lr=1e-2, bf16=False, seed=0))
     # the shipped weights' peak-mass threshold is tuned for 128 px inputs; this 48 px net's peaks
     # are judged by the visibility head with a looser peak test
     after = evaluate(net, items, cfg, min_peak_mass=0.25)
