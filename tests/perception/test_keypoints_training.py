@@ -26,6 +26,7 @@ def test_tiny_overfit_on_rendered_towels(tmp_path):
     cfg = UNetConfig(base_channels=8, levels=2, input_px=48)
     items = prepare(read_coco(tmp_path / "train.json"), tmp_path, cfg, FabricMasker())
     assert len(items) == 6
+    torch.manual_seed(0)  # the initial weights must not depend on which tests ran before
     net = KeypointUNet(cfg)
     before = evaluate(net, items, cfg, min_confidence=0.0, min_peak_mass=0.0)
     # fp32 and 80 epochs: with bf16 and 50 epochs one corner stayed unconverged on the CI machine's CPU
