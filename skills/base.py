@@ -5,6 +5,11 @@ skill (a list of phases, see ``skills.phases``); ``update`` steps the backend on
 advances the phases; ``terminate(INVALID)`` (an interrupting branch) stops the arms and opens both
 grippers. The outcome goes to ``/skill/result`` as a ``SkillResult``.
 
+A failure after the arms have moved (a missed grasp, cloth lost while lifting) stops the arms,
+opens the grippers and then, still RUNNING, lifts the tools clear and takes the arms back to where
+the skill began before the leaf returns FAILURE: left hovering over the cloth they would hide it
+from the overhead camera on the next attempt and block the next approach.
+
 Dependencies arrive by keyword through ``tree.setup(backend=..., ik=..., planner=...,
 dual_arm=..., clearance=...)``.
 """
@@ -17,12 +22,13 @@ import py_trees
 from py_trees.common import Access, Status
 
 from kinematics.camera import RGBDFrame
+from kinematics.pose import Pose
 from kinematics.errors import ConfigError, FabricFoldError, PerceptionError, TrajectoryRefused, UnreachablePose
 from skills.backend import ARMS, RobotBackend
 from skills.errors import BackendFailure, InvalidSkillInput, SkillFailure, UnreachableGrasp
 from skills.motion import MotionPlanner
 from skills.params import OBS_FRAME_KEY, OBS_MASK_KEY, SKILL_RESULT_KEY, SkillResult
-from skills.phases import Move, PhaseRunner
+from skills.phases import Move, OpenGrippers, PhaseRunner
 
 REQUIRED_DEPENDENCIES = ("backend", "ik", "planner", "dual_arm", "clearance")
 
@@ -52,6 +58,7 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
 
     skill_name = "skill"
     params_type: type = object
+    recovery_lift_m = 0.08  # after a failure: straight up this far before going back to the start
 
     def __init__(self, name: str, params_key: str):
         if not name:
@@ -68,6 +75,9 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
         self.backend: RobotBackend | None = None
         self.motion: MotionPlanner | None = None
         self._runner: PhaseRunner | None = None
+        self._recovery: PhaseRunner | None = None
+        self._backend_failed = False  # a broken backend is not asked to move again
+        self._q_start_rad: np.ndarray | None = None
         self._failure: str = ""
         self._start_time_s = 0.0
         self._caught_cloth = False
@@ -95,6 +105,9 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
         self._failure = ""
         self._caught_cloth = False
         self._runner = None
+        self._recovery = None
+        self._backend_failed = False
+        self._q_start_rad = np.asarray(self.backend.joint_positions_rad(), dtype=float).copy()
         self.tracking = []
         self._tracked_phase = None
         self._start_time_s = self.backend.time_s()
@@ -107,14 +120,19 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
         self._note_phase()
         if self._failure:
             self._abort_motion()
+            self._begin_recovery()
 
     def update(self) -> Status:
+        if self._recovery is not None:
+            return self._tick_recovery()
         if self._failure:
             return self._finish(False)
         running = self._guarded(self._runner.tick)
         self._note_phase()
         if self._failure:
             self._abort_motion()
+            if self._begin_recovery():
+                return Status.RUNNING
             return self._finish(False)
         self._record_tracking()
         if running:
@@ -122,6 +140,11 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
         return self._finish(True)
 
     def terminate(self, new_status: Status) -> None:
+        if new_status == Status.INVALID and self._recovery is not None:
+            self._abort_motion()
+            self._write_result(False, f"{self._failure} (interrupted while returning to the start)")
+            self._recovery = self._runner = None
+            return
         if new_status == Status.INVALID and self._runner is not None and not self._runner.finished:
             self._abort_motion()
             self._write_result(False, f"interrupted by a higher-priority branch"
@@ -162,7 +185,57 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
             self._failure = InvalidSkillInput(str(e)).reason
         except FabricFoldError as e:  # the backend's own failures (e.g. a simulator explosion)
             self._failure = BackendFailure(f"{type(e).__name__}: {e}").reason
+            self._backend_failed = True
         return False
+
+    # ---- recovery after a failure -------------------------------------------------------------
+    def _begin_recovery(self) -> bool:
+        """Plan and start the way back after a failure; False when there is nothing to undo or no
+        safe way back (the arms then stay where they stopped, grippers open)."""
+        if self._backend_failed or self._runner is None or not any(isinstance(p, Move) for p in self._runner.started):
+            return False
+        q_now = np.asarray(self.backend.joint_positions_rad(), dtype=float)
+        if float(np.max(np.abs(q_now - self._q_start_rad))) < 1e-3:
+            return False
+        try:
+            phases = self._recovery_phases(q_now)
+        except FabricFoldError as e:
+            self._failure += f"; arms left in place: no way back ({e})"
+            return False
+        self._recovery = PhaseRunner(self.backend, phases)
+        return self._tick_guarded_recovery(start=True)
+
+    def _recovery_phases(self, q_now: np.ndarray) -> list:
+        motion, da = self.motion, self.motion.dual_arm
+        up = {}
+        for arm in ARMS:
+            tool = da.fk(arm, q_now[da.arm_slice(arm)])
+            up[arm] = Pose(tool.position_m + np.array([0.0, 0.0, self.recovery_lift_m]), tool.rotation)
+        try:
+            (q_up,) = motion.chain(q_now, [up])
+            goals = [q_up, self._q_start_rad]
+        except UnreachablePose:  # already high (a fling): go straight back
+            goals = [self._q_start_rad]
+        return [OpenGrippers(ARMS), Move(motion.trajectory(q_now, goals), "return to start")]
+
+    def _tick_guarded_recovery(self, start: bool = False) -> bool:
+        """Advance the recovery; True while it runs. A failure of the way back ends it."""
+        try:
+            if start:
+                self._recovery.start()
+                return not self._recovery.finished
+            return self._recovery.tick()
+        except FabricFoldError as e:
+            self._abort_motion()
+            self._failure += f"; return to start failed ({type(e).__name__}: {e})"
+            self._recovery = None
+            return False
+
+    def _tick_recovery(self) -> Status:
+        if self._tick_guarded_recovery():
+            return Status.RUNNING
+        self._recovery = None
+        return self._finish(False)
 
     def _note_phase(self) -> None:
         if self._runner is not None:

@@ -96,6 +96,25 @@ def test_missed_grasp_fails_with_reason_and_opens_grippers(dual_arm, ik):
     assert run(leaf) == Status.FAILURE
     assert result().reason.startswith("no cloth grasped: right arm"), result().reason
     assert ("stop", None) in be.log and not any(be.holding.values())
+    # ...and the arms went back to where the skill began instead of hovering over the cloth
+    assert np.allclose(be.q, dual_arm.q_home_rad, atol=1e-6)
+    tools = [dual_arm.fk(a, be.q[dual_arm.arm_slice(a)]).position_m for a in ("left", "right")]
+    assert all(t[2] > 0.2 for t in tools)
+
+
+def test_terminate_while_returning_after_a_failure_stops_and_keeps_the_reason(dual_arm, ik):
+    be = FakeBackend(dual_arm, catch={"left": False, "right": True})
+    leaf, be = make(Fling("fling", "/params/fling"), dual_arm, ik, backend=be)
+    put("/params/fling", corners_params())
+    for _ in range(5000):
+        leaf.tick_once()
+        if leaf._recovery is not None:
+            break
+    leaf.tick_once()
+    assert leaf.status == Status.RUNNING and be.busy
+    leaf.stop(Status.INVALID)
+    assert not be.busy and not any(be.holding.values())
+    assert result().reason.startswith("no cloth grasped: left arm") and "interrupted" in result().reason
 
 
 def test_clearance_refusal_is_reported(dual_arm, ik):
