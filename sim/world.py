@@ -27,6 +27,7 @@ from sim.cloth import Cloth, ClothParams
 from sim.coverage import CoverageConfig, mesh_coverage
 from sim.errors import BusyError, ClothUnstable, SimError, TrajectoryMismatch, UnknownName
 from sim.garments import GarmentMesh, GarmentSpec, TowelSpec, TShirtSpec, make_mesh
+from sim.pinch import pinched_nodes
 
 
 def default_cloth_params(spec: GarmentSpec) -> ClothParams:
@@ -267,16 +268,8 @@ class PybulletWorld:
             return GraspResult(arm, True, len(self._anchors[arm]))
         self.arms.set_fingers(arm, closed=True)
         pinch = self.arms.link_position_m(arm)
-        nodes = self.cloth.nodes_m()
-        dist = np.linalg.norm(nodes - pinch, axis=1)
-        r = self.config.grasp_radius_m
-        if dist.min() > r:
-            return GraspResult(arm, False, 0)
-        # A patch, never a single node: one node carrying the cloth pulls long strands.
-        inside = np.flatnonzero(dist <= r)
-        if len(inside) < self.config.min_grasp_nodes:
-            near = np.argsort(dist)[: self.config.min_grasp_nodes]
-            inside = near[dist[near] <= 2 * r]
+        inside = pinched_nodes(self.cloth.nodes_m(), self.mesh.triangles, pinch, self.config.grasp_radius_m,
+                               self.config.min_grasp_nodes)
         # A node already anchored to the other gripper stays there (one anchor per node).
         other = set().union(*(self._held_nodes(a) for a in ARMS if a != arm))
         inside = [int(i) for i in inside if int(i) not in other]
