@@ -22,6 +22,7 @@ import torch
 import torch.nn.functional as F
 
 from kinematics.errors import FabricFoldError, PerceptionError
+from perception.keypoints.assign import canonical_towel_order, decode_distinct
 from perception.keypoints.crop import CropTransform, crop_for_mask, crop_input
 from perception.keypoints.dataset import KeypointSample, read_coco
 from perception.keypoints.heuristic import HeuristicKeypointDetector
@@ -191,8 +192,9 @@ def score(items: list[Prepared], predict) -> dict:
 @torch.no_grad()
 def evaluate(net: KeypointUNet, items: list[Prepared], cfg: UNetConfig, bf16: bool = False,
              min_confidence: float = 0.5, batch_size: int = 32,
-             min_peak_mass: float = DEFAULT_MIN_PEAK_MASS) -> dict:
-    """``score`` of the net (crop, forward, sub-pixel decoding, back to full resolution)."""
+             min_peak_mass: float = DEFAULT_MIN_PEAK_MASS, distinct: bool = True) -> dict:
+    """``score`` of the net (crop, forward, sub-pixel decoding, back to full resolution), decoded as
+    the detector does (``perception.keypoints.assign``); ``distinct=False`` scores the raw argmax."""
     net.eval()
 
     def predict(chunk_all):
@@ -203,10 +205,15 @@ def evaluate(net: KeypointUNet, items: list[Prepared], cfg: UNetConfig, bf16: bo
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                 heat, vis_logit = net(x)
             vis_prob = torch.sigmoid(vis_logit.float()).numpy()
-            for b in range(len(chunk)):
-                uv_c, mass = decode_heatmaps(heat[b].float())
+            for b, it in enumerate(chunk):
+                chans = channels_of(it.fabric)
+                uv_c, mass = decode_distinct(heat[b].float(), chans) if distinct else decode_heatmaps(heat[b].float())
                 _, det = keypoint_decision(vis_prob[b], mass, min_confidence, min_peak_mass)
-                out.append((crops[b].to_full(uv_c), det))
+                uv = crops[b].to_full(uv_c)
+                if distinct and it.fabric == "towel":
+                    perm = canonical_towel_order(uv, det, chans)
+                    uv, det = uv[perm], det[perm]
+                out.append((uv, det))
         return out
 
     return score(items, predict)

@@ -19,6 +19,7 @@ import torch.nn.functional as F
 
 from kinematics.camera import RGBDFrame
 from kinematics.errors import ConfigError, MissingWeights, PerceptionError
+from perception.keypoints.assign import canonical_towel_order, decode_distinct
 from perception.keypoints.base import KEYPOINT_NAMES, Keypoint, KeypointSet
 from perception.keypoints.crop import crop_for_mask, crop_input
 from perception.mask import check_mask
@@ -175,12 +176,16 @@ class UNetKeypointDetector:
             torch.set_num_threads(int(threads))
 
     @torch.no_grad()
-    def predict_crop(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(4, S, S) input -> (K, 2) crop-pixel uv, (K,) visibility probability, (K,) peak mass."""
+    def predict_crop(self, x: np.ndarray, channels=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(4, S, S) input -> (K, 2) crop-pixel uv, (K,) visibility probability, (K,) peak mass.
+        With ``channels`` (one fabric's keypoints) no two of them are decoded onto one place."""
         t = torch.from_numpy(np.ascontiguousarray(x))[None].contiguous(memory_format=torch.channels_last)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
             heat, vis = self.net(t)
-        uv, mass = decode_heatmaps(heat[0].float())
+        if channels is None:
+            uv, mass = decode_heatmaps(heat[0].float())
+        else:
+            uv, mass = decode_distinct(heat[0].float(), channels)
         return uv, torch.sigmoid(vis[0].float()).numpy(), mass
 
     def detect(self, frame: RGBDFrame, mask: np.ndarray, fabric: str) -> KeypointSet:
@@ -189,9 +194,12 @@ class UNetKeypointDetector:
             raise PerceptionError(f"expected an RGBDFrame, got {type(frame).__name__}")
         m = check_mask(mask, shape=frame.depth_m.shape, min_pixels=20)
         crop = crop_for_mask(m, self.config.input_px, self.config.margin_frac)
-        uv_c, vis_prob, mass = self.predict_crop(crop_input(frame.rgb, m, crop))
+        uv_c, vis_prob, mass = self.predict_crop(crop_input(frame.rgb, m, crop), chans)
         uv = crop.to_full(uv_c)
         conf, det = keypoint_decision(vis_prob, mass, self.min_confidence, self.min_peak_mass)
+        if fabric == "towel":
+            perm = canonical_towel_order(uv, det, chans)
+            uv, conf, det = uv[perm], conf[perm], det[perm]
         kps = tuple(Keypoint(ALL_KEYPOINTS[c][1], (float(uv[c, 0]), float(uv[c, 1])), float(conf[c]),
                              bool(det[c])) for c in chans)
         return KeypointSet(fabric, kps)
