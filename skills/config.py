@@ -58,10 +58,15 @@ class FlingConfig:
     start_y_m: float = -0.05
     forward_y_sign: float = 1.0  # swing toward +y (away from the front camera side is -y)
     hang_s: float = 0.3  # let the lifted cloth stop swinging before the fling
-    swing_straight: bool = False  # straight tool lines (slow: big wrist motion) or joint-space moves
-    swing_knot_spacing_m: float = 0.05  # IK points along straight swing lines
+    # Pass through the swing's via points without stopping (False: rest at each of them).
+    swing_blend: bool = True
     swing_forward_m: float = 0.30
-    swing_back_m: float = 0.25
+    # (back from the front point, height) of the tools between the forward swing and the release:
+    # lay the cloth down front to back. Without air drag the swing cannot throw the towel flat; a
+    # fast back-and-down pull from the front drags its far edge back with it (seed 0: lands
+    # 0.33 m long of 0.5), dropping straight down piles it under the tools.
+    lay_points_m: tuple[tuple[float, float], ...] = ((0.05, 0.40), (0.25, 0.20))
+    swing_back_m: float = 0.15
     release_height_m: float = 0.06
     front_camera: str = "front"
 

@@ -20,7 +20,6 @@ from skills.geometry import resolve_line_grasp
 from skills.motion import MotionPlanner
 from skills.params import LineGraspParams
 from skills.phases import CheckHolding, Hold, Move, Replan
-from skills.tool_lines import tool_lines
 from skills.taut import SagConfig, SagMeasurement, measure_sag
 
 _ARMS = ("left", "right")
@@ -32,12 +31,6 @@ def _line_targets(motion: MotionPlanner, width_m: float, y_m: float, z_m: float,
     da = motion.dual_arm
     return {"left": Pose([center_x_m - width_m / 2, y_m, z_m], da.grasp_rotation("left", phi_rad)),
             "right": Pose([center_x_m + width_m / 2, y_m, z_m], da.grasp_rotation("right", phi_rad))}
-
-
-def _joint_limits(motion: MotionPlanner) -> tuple[np.ndarray, np.ndarray]:
-    """The planner's velocity and acceleration limits (14,), so fast lines obey the same limits."""
-    vel, acc, _ = motion.planner.limits.as_arrays14()
-    return np.asarray(vel, dtype=float), np.asarray(acc, dtype=float)
 
 
 def _tilt_for(z_m: float, cfg: FlingConfig) -> float:
@@ -53,16 +46,14 @@ class StretchLog:
 
 
 def _swing_targets(motion: MotionPlanner, width_m: float, cfg: FlingConfig) -> list[dict[str, Pose]]:
-    """Tool goals of the high part: up at the start, forward, halfway down, back low."""
+    """Tool goals of the high part: up at the start, forward, then down and back through the lay-down
+    points to the release point."""
     fwd, y0, h = cfg.forward_y_sign, cfg.start_y_m, cfg.fling_height_m
-    tilt = _tilt_for(h, cfg)
-    mid_z = 0.5 * (h + cfg.release_height_m)
-    return [_line_targets(motion, width_m, y0, h, tilt, cfg.center_x_m),
-            _line_targets(motion, width_m, y0 + fwd * cfg.swing_forward_m, h, tilt, cfg.center_x_m),
-            # A stop halfway down keeps the grippers apart: one joint-space move from the front to
-            # the release point pulls them ~12 cm together each and the clearance check refuses it.
-            _line_targets(motion, width_m, y0, mid_z, _tilt_for(mid_z, cfg), cfg.center_x_m),
-            _line_targets(motion, width_m, y0 - fwd * cfg.swing_back_m, cfg.release_height_m, 0.0, cfg.center_x_m)]
+    y_front = y0 + fwd * cfg.swing_forward_m
+    points = [(y0, h), (y_front, h)]
+    points += [(y_front - fwd * back, z) for back, z in cfg.lay_points_m]
+    points.append((y0 - fwd * cfg.swing_back_m, cfg.release_height_m))
+    return [_line_targets(motion, width_m, y, z, _tilt_for(z, cfg), cfg.center_x_m) for y, z in points]
 
 
 def _swing_waypoints(motion: MotionPlanner, q_now: np.ndarray, width_m: float, cfg: FlingConfig) -> list:
@@ -72,22 +63,14 @@ def _swing_waypoints(motion: MotionPlanner, q_now: np.ndarray, width_m: float, c
 
 def plan_swing(motion: MotionPlanner, q_now: np.ndarray, width_m: float, q_home: np.ndarray,
                cfg: FlingConfig) -> list:
-    """From the stretched pose: lift clear, swing forward, back while lowering, release, retreat.
-
-    The swing is two straight tool lines (forward at height; back and down to the release height),
-    rest-to-rest at the front where the y velocity passes through zero anyway, each as fast as the
-    joint limits allow (``skills.tool_lines``): a joint-space move would pull the grippers ~12 cm
-    together halfway down and slacken the cloth.
-    """
-    if cfg.swing_straight:
-        high, forward, _, low = _swing_targets(motion, width_m, cfg)
-        (q_high,) = motion.chain(q_now, [high])
-        vel, acc = _joint_limits(motion)
-        swing = Move(tool_lines(motion, q_high, [forward, low], vel, acc, cfg.swing_knot_spacing_m), "swing")
-        motion.check_clearance(swing.trajectory)
+    """From the stretched pose: lift clear, swing forward, down, back low, release, retreat."""
+    q_high, *q_rest = _swing_waypoints(motion, q_now, width_m, cfg)
+    if cfg.swing_blend:
+        traj = motion.planner.plan_waypoints([q_high, *q_rest], stop_at_waypoints=False)
+        motion.check_clearance(traj)
+        swing = Move(traj, "swing")
     else:
-        q_high, q_fwd, q_mid, q_low = _swing_waypoints(motion, q_now, width_m, cfg)
-        swing = move(motion, q_high, [q_fwd, q_mid, q_low], "swing")
+        swing = move(motion, q_high, q_rest, "swing")
     q_low = swing.trajectory.positions_at(swing.trajectory.duration_s)
     phases = [move(motion, q_now, [q_high], "lift clear of table"),
               Hold(cfg.hang_s, until_settled=False, label="hang"),

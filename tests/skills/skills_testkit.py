@@ -63,7 +63,8 @@ class LinearPlanner:
     def __init__(self):
         self.calls = 0
 
-    def plan_waypoints(self, waypoints):
+    def plan_waypoints(self, waypoints, stop_at_waypoints: bool = True):
+        # Straight joint segments pass through every waypoint, stopping or not.
         self.calls += 1
         return LinearTrajectory(list(waypoints))
 
