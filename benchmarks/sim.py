@@ -3,7 +3,8 @@
     python -m benchmarks.sim                 # ms per physics step + scripted-episode real-time factor
     python -m benchmarks.sim --levers        # same episode with each speed lever switched off
     python -m benchmarks.sim --resolution    # coverage after the episode: default vs 2x finer mesh
-    python -m benchmarks.sim --stability [--seeds 50]   # explosions / fall-through over seeds
+    python -m benchmarks.sim --stability [--seeds 50] [--state crumpled] [--log run.jsonl]
+                                             # explosions / fall-through over seeds (resumable log)
     python -m benchmarks.sim --agreement [--states 10]  # camera-mask vs mesh coverage per garment
 
 Numbers depend on CPU load; on a shared machine say so when quoting them.
@@ -12,8 +13,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -23,7 +26,7 @@ from sim.garments import GarmentSpec, TowelSpec, TShirtSpec
 from sim.proxy import ProxyGripper, move_together
 from sim.scripted import ScriptedArms
 from sim.coverage import camera_coverage
-from sim.states import InitialStates, StateCache, StateGenerator, states_for
+from sim.states import InitialStates, StateCache, StateConfig, StateGenerator, states_for
 from sim.world import PybulletWorld, WorldConfig, stability_problem
 
 # Two grasp points near the edge facing the front camera, and one point to pick & place.
@@ -179,33 +182,75 @@ def run_resolution(kinds) -> None:
               f", final {abs(res[0].coverage_final - res[1].coverage_final):.3f}", flush=True)
 
 
-def run_stability(kinds, seeds: int) -> int:
-    print(f"stability: {seeds} seeds per garment and state (explosion = non-finite/flung nodes; "
-          "fall-through = nodes > 1 cm under the table top after settling, or > 5 cm at any step)")
+def _read_log(path) -> dict:
+    """{(kind, state, seed): record} from a JSON-lines stability log (a missing file is empty)."""
+    done = {}
+    if path is None or not Path(path).exists():
+        return done
+    for line in Path(path).read_text().splitlines():
+        if line.strip():
+            r = json.loads(line)
+            done[(r["kind"], r["state"], r["seed"])] = r
+    return done
+
+
+def stability_record(gen, cache, world, kind: str, name: str, seed: int) -> dict:
+    """Generate one state in a fresh process and judge it; a stable one is cached for evaluations."""
+    t0 = time.perf_counter()
+    try:
+        nodes, cov = gen.generate_fresh(world, name, seed)
+        problem = stability_problem(nodes, max_sink_m=0.01)
+        low_m = float(nodes[:, 2].min())
+        if not problem:
+            cache.save(world, name, seed, nodes, cov)
+    except ClothUnstable as e:
+        problem, cov, low_m = str(e), float("nan"), float("nan")
+    return {"kind": kind, "state": name, "seed": seed, "problem": problem, "coverage": cov,
+            "lowest_node_m": low_m, "wall_s": time.perf_counter() - t0}
+
+
+def _off_target(name: str, cov: float, cfg: StateConfig) -> bool:
+    if not np.isfinite(cov):
+        return False
+    return {"crumpled": cov > cfg.crumpled_max_coverage,
+            "mild": not cfg.mild_min_coverage <= cov <= cfg.mild_max_coverage,
+            "tucked_sleeve": cov < cfg.tucked_min_coverage}.get(name, False)
+
+
+def run_stability(kinds, seeds: int, names=None, log_path=None, seed_start: int = 0) -> int:
+    """Each seed is logged (JSON lines) as it finishes; a rerun with the same log skips what it holds."""
+    print(f"stability: seeds {seed_start}..{seed_start + seeds - 1} per garment and state (explosion = "
+          "non-finite/flung nodes; fall-through = nodes > 1 cm under the table top after settling, or "
+          "> 5 cm at any step); every state generated in a fresh process", flush=True)
     failures = 0
     gen, cache = StateGenerator(), StateCache()
+    done = _read_log(log_path)
     for kind in kinds:
         cfg = WorldConfig(garment=_spec(kind))
         with PybulletWorld(cfg) as w:
             for name in states_for(kind):
-                covs, bad, t0 = [], [], time.perf_counter()
-                for seed in range(seeds):
-                    try:
-                        nodes, cov = gen.generate_fresh(w, name, seed)
-                        problem = stability_problem(nodes, max_sink_m=0.01)
-                        if not problem:
-                            cache.save(w, name, seed, nodes, cov)  # evaluations reuse these
-                    except ClothUnstable as e:
-                        problem, cov = str(e), float("nan")
-                    covs.append(cov)
-                    if problem:
-                        bad.append((seed, problem))
-                c = np.array(covs)
-                print(f"  {kind:6s} {name:13s} seeds {seeds:3d}  unstable {len(bad):2d}  coverage "
-                      f"min {np.nanmin(c):.3f} median {np.nanmedian(c):.3f} max {np.nanmax(c):.3f}  "
-                      f"({time.perf_counter() - t0:.0f} s wall)", flush=True)
-                for seed, problem in bad:
-                    print(f"      seed {seed}: {problem}")
+                if names and name not in names:
+                    continue
+                recs, t0 = [], time.perf_counter()
+                for seed in range(seed_start, seed_start + seeds):
+                    rec = done.get((kind, name, seed))
+                    if rec is None:
+                        rec = stability_record(gen, cache, w, kind, name, seed)
+                        if log_path is not None:
+                            with open(log_path, "a") as f:
+                                f.write(json.dumps(rec) + "\n")
+                    recs.append(rec)
+                c = np.array([r["coverage"] for r in recs], dtype=float)
+                bad = [r for r in recs if r["problem"]]
+                off = sum(_off_target(name, r["coverage"], gen.config) for r in recs)
+                lows = np.array([r["lowest_node_m"] for r in recs], dtype=float)
+                print(f"  {kind:6s} {name:13s} seeds {len(recs):3d}  unstable {len(bad):2d}  off coverage target "
+                      f"{off:2d}  coverage min {np.nanmin(c):.3f} median {np.nanmedian(c):.3f} max {np.nanmax(c):.3f}"
+                      f"  lowest node {np.nanmin(lows) * 100:+.1f} cm  "
+                      f"({sum(r['wall_s'] for r in recs):.0f} s wall, {time.perf_counter() - t0:.0f} s this run)",
+                      flush=True)
+                for r in bad:
+                    print(f"      seed {r['seed']}: {r['problem']}")
                 failures += len(bad)
     print(f"total unstable: {failures}")
     return failures
@@ -247,11 +292,14 @@ def main(argv=None) -> int:
     ap.add_argument("--agreement", action="store_true", help="camera vs mesh coverage on --states states")
     ap.add_argument("--states", type=int, default=10)
     ap.add_argument("--seeds", type=int, default=50)
+    ap.add_argument("--seed-start", type=int, default=0)
+    ap.add_argument("--state", action="append", dest="state_names", help="stability: only these states")
+    ap.add_argument("--log", help="stability: JSON-lines log, one record per seed; resumes from it")
     ap.add_argument("--garment", choices=("towel", "tshirt", "both"), default="both")
     a = ap.parse_args(argv)
     kinds = ("towel", "tshirt") if a.garment == "both" else (a.garment,)
     if a.stability:
-        return 1 if run_stability(kinds, a.seeds) else 0
+        return 1 if run_stability(kinds, a.seeds, a.state_names, a.log, a.seed_start) else 0
     if a.agreement:
         return 1 if run_agreement(kinds, a.states) > 0.03 else 0
     if a.levers:

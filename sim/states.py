@@ -7,11 +7,14 @@
 - ``tucked_sleeve`` (T-shirt only): one proxy lifts the body's side, another drags a sleeve cuff
   under it, then the body is lowered; coverage >= ``tucked_min_coverage``.
 
-A state is a node array keyed by garment spec, cloth material, physics rate, state name and seed.
-Without self-collision (towel) generation in a fresh world is bit-reproducible, so the cache only
-saves time. With self-collision (T-shirt) pybullet is not: two fresh worlds gave nodes up to 10 cm
-apart for the same seed, so for T-shirts the cached copy (the first generation) is what makes a
-seed reproducible; share the cache directory between runs that must compare.
+A state is a node array keyed by garment spec, cloth material, physics rate, state name, seed and
+generator version. Same seed -> same state, bit for bit, because every state is generated in a
+fresh Python process (``StateConfig.fresh_process``): with self-collision (T-shirt) pybullet's
+result depends on what the *process* simulated before, even across ``disconnect`` / a new client /
+``resetSimulation`` (measured: a crumpled T-shirt generated twice in one process differed by up to
+15 cm, the same two generations in a second process reproduced both hashes exactly, and a prior
+empty, freshly built, or briefly stepped world in the process changed nothing). The towel, without
+self-collision, is reproducible even within a process.
 """
 from __future__ import annotations
 
@@ -21,6 +24,7 @@ import math
 import os
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 
@@ -30,9 +34,11 @@ from sim.garments import TShirtSpec
 from sim.proxy import ProxyGripper, move_together
 
 STATES = ("flat", "crumpled", "mild", "tucked_sleeve")
-# Bumped whenever generation changes, so stale cached states miss. The random stream stays seeded
-# by _RNG_STREAM so that a change keeps the draws of every attempt it does not touch.
-_GENERATOR_VERSION = 3
+# Bumped (per garment kind) whenever that kind's generation changes, so stale cached states miss.
+# v4 (T-shirt only): crumple attempts restart from flat and lift higher; generation in a fresh
+# process. The towel's generation is unchanged (and was already reproducible), so its key is too.
+# The random stream stays seeded by _RNG_STREAM so a change keeps the draws it does not touch.
+_GENERATOR_VERSION = MappingProxyType({"towel": 3, "tshirt": 4})
 _RNG_STREAM = 1
 
 
@@ -45,6 +51,26 @@ def default_cache_dir() -> Path:
 
 
 @dataclass(frozen=True)
+class CrumpleConfig:
+    """How one garment kind is crumpled: lift a random node ``lift_m`` (uniform range) up, lower it
+    while circling at ``radius_m``. ``restart_from_flat``: a failed attempt (coverage or spread off
+    target) starts again from a fresh flat draw instead of re-crumpling the pile. For the
+    self-colliding T-shirt, pulling a node out of a pile made it explode or sink > 1 cm into the
+    table (seeds 0, 1, 4 of 6 at generator v3) and left 8-cm-long strands; a lift of 0.5-0.65 m lets
+    the whole shirt hang before it is coiled down, so the first attempt usually lands <= 0.3."""
+
+    lift_m: tuple[float, float] = (0.3, 0.45)
+    radius_m: tuple[float, float] = (0.04, 0.09)
+    restart_from_flat: bool = False
+
+    def __post_init__(self):
+        for n in ("lift_m", "radius_m"):
+            lo, hi = getattr(self, n)
+            if not 0 < lo <= hi:
+                raise ConfigError(f"CrumpleConfig.{n} must be a range 0 < lo <= hi, got {(lo, hi)}")
+
+
+@dataclass(frozen=True)
 class StateConfig:
     crumpled_max_coverage: float = 0.3
     mild_min_coverage: float = 0.7
@@ -54,10 +80,18 @@ class StateConfig:
     settle_max_s: float = 2.0
     # Crumpled cloth must stay within |x|, |y| <= this (the overhead view is +-0.47 m in y).
     max_spread_m: float = 0.45
+    crumple_towel: CrumpleConfig = CrumpleConfig()
+    crumple_tshirt: CrumpleConfig = CrumpleConfig(lift_m=(0.5, 0.65), restart_from_flat=True)
+    # Generate each state in a new spawned process: the only way found to make the self-colliding
+    # T-shirt's states bit-reproducible (see the module docstring). Costs ~2 s of start-up a state.
+    fresh_process: bool = True
 
     def __post_init__(self):
         if self.max_attempts < 1 or self.settle_max_s <= 0:
             raise ConfigError("StateConfig.max_attempts must be >= 1 and settle_max_s > 0")
+        for kind in ("towel", "tshirt"):
+            if not isinstance(getattr(self, f"crumple_{kind}"), CrumpleConfig):
+                raise ConfigError(f"StateConfig.crumple_{kind} must be a CrumpleConfig")
 
 
 @dataclass(frozen=True)
@@ -100,12 +134,17 @@ class StateGenerator:
         return world.cloth_nodes_m(), world.mesh_coverage()
 
     def generate_fresh(self, world, name: str, seed: int) -> tuple[np.ndarray, float]:
-        """Generate in a new world built like ``world``: pybullet's contact caches make results
-        depend on a world's history, a fresh world makes them depend on (config, name, seed) only."""
-        from sim.world import PybulletWorld
+        """Generate in a new world built like ``world`` (in a new process unless
+        ``config.fresh_process`` is off), so the result depends on (config, name, seed) only."""
+        valid = states_for(world.garment.kind)
+        if name not in valid:
+            raise UnknownName(f"initial state for a {world.garment.kind}", name, valid)
+        from sim.state_process import generate_in_new_process, generate_in_new_world
 
-        with PybulletWorld(replace(world.config, gui=False), world.dual_arm) as scratch:
-            return self.generate(scratch, name, seed)
+        job = (replace(world.config, gui=False), world.dual_arm.config, self.config, name, int(seed))
+        if not self.config.fresh_process:
+            return generate_in_new_world(*job)
+        return generate_in_new_process(job)
 
     def _settle(self, world) -> None:
         world.settle(self.config.settle_max_s)
@@ -116,12 +155,15 @@ class StateGenerator:
         self._settle(world)
 
     def _crumpled(self, world, rng) -> None:
+        how = getattr(self.config, f"crumple_{world.garment.kind}")
         self._flat(world, rng)
         px = ProxyGripper(world)
         try:
             for attempt in range(self.config.max_attempts):
+                if attempt and how.restart_from_flat:
+                    self._flat(world, rng)
                 nodes = world.cloth_nodes_m()
-                if attempt == 0:
+                if attempt == 0 or how.restart_from_flat:
                     node = int(rng.integers(len(nodes)))
                 else:
                     # Re-crumple from the top of the pile: pulling a buried node up through the
@@ -130,9 +172,9 @@ class StateGenerator:
                     node = int(rng.choice(top))
                 px.grab_node(node)
                 centre = rng.uniform(-0.06, 0.06, 2)
-                lift = rng.uniform(0.3, 0.45)
+                lift = rng.uniform(*how.lift_m)
                 move_together(world, [(px, [centre[0], centre[1], lift])], 0.8)
-                radius, phase = rng.uniform(0.04, 0.09), rng.uniform(0, 2 * math.pi)
+                radius, phase = rng.uniform(*how.radius_m), rng.uniform(0, 2 * math.pi)
                 # Lowering while circling lays the hanging cloth down in a pile, not a sheet.
                 for k in range(1, 9):
                     a = phase + k * math.pi / 3
@@ -232,7 +274,7 @@ class StateCache:
     def key(self, world, name: str, seed: int) -> str:
         cfg = world.config
         ident = json.dumps({"garment": asdict(cfg.garment), "cloth": asdict(cfg.cloth_params),
-                            "hz": cfg.physics_rate_hz, "v": _GENERATOR_VERSION}, sort_keys=True, default=str)
+                            "hz": cfg.physics_rate_hz, "v": _GENERATOR_VERSION[world.garment.kind]}, sort_keys=True, default=str)
         digest = hashlib.sha1(ident.encode()).hexdigest()[:12]
         return f"{world.garment.kind}_{digest}_{name}_{int(seed)}"
 
