@@ -176,11 +176,30 @@ class TowelFoldConfig:
 
 
 @dataclass(frozen=True)
+class KeypointRecallConfig:
+    """Between fold steps, a keypoint the detector no longer finds is taken from the previous
+    observation when no fold since has picked within ``moved_radius_px`` of it and the cloth is
+    still under it (``trees.recall``)."""
+
+    enabled: bool = True
+    moved_radius_px: float = 40.0  # ~7 cm on the table at the overhead camera's scale
+    on_cloth_window_px: int = 4  # the mask must have cloth this close to a recalled keypoint
+
+    def __post_init__(self):
+        if not (isinstance(self.moved_radius_px, (int, float)) and math.isfinite(self.moved_radius_px)
+                and self.moved_radius_px > 0):
+            raise ConfigError(f"moved_radius_px must be positive, got {self.moved_radius_px!r}")
+        if not isinstance(self.on_cloth_window_px, int) or self.on_cloth_window_px < 0:
+            raise ConfigError(f"on_cloth_window_px must be a non-negative integer, got {self.on_cloth_window_px!r}")
+
+
+@dataclass(frozen=True)
 class TreeConfig:
     seed: int = 0  # seeds the Eq. 3 draw (numpy Generator)
     unfold: UnfoldConfig = field(default_factory=UnfoldConfig)
     tshirt_fold: TshirtFoldConfig = field(default_factory=TshirtFoldConfig)
     towel_fold: TowelFoldConfig = field(default_factory=TowelFoldConfig)
+    recall: KeypointRecallConfig = field(default_factory=KeypointRecallConfig)
 
     def __post_init__(self):
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:

@@ -6,6 +6,7 @@ one skill, retried (re-observing) up to ``max_failures_in_row`` times before the
         try <label>                         Sequence
           budget before <label>             fails when the episode's action budget is spent
           observe before <label>
+          recall keypoints before <label>   undetected keypoints the last folds left alone
           record <label>                    counts/logs the attempt, passes its status up
             plan and run <label>            clear, plan from keypoints, run the skill
 
@@ -20,10 +21,11 @@ from py_trees.common import Access, Status
 
 from kinematics.errors import FabricFoldError
 from skills.params import PickPlaceParams
-from trees.config import UnfoldConfig
+from trees.config import KeypointRecallConfig, UnfoldConfig
 from trees.deps import PerceptionKit, SkillLeaves
 from trees.episode import AttemptSpec, BudgetGuard, ClearAttempt, RecordAttempt
 from trees.fold_plans import FoldStep
+from trees.recall import RecallKeypoints
 from trees.keys import ACTION_LOG_KEY, ATTEMPT_KEY, FAILURE_REASON_KEY, OBS_KEYPOINTS_KEY, PARAMS_KEYS
 from trees.observe import Observe
 
@@ -73,7 +75,8 @@ class PlanFoldStep(py_trees.behaviour.Behaviour):
 
 
 def build_fold_sequence(fabric: str, steps: tuple[FoldStep, ...], leaves: SkillLeaves, perception: PerceptionKit,
-                        config: UnfoldConfig) -> py_trees.behaviour.Behaviour:
+                        config: UnfoldConfig, recall: KeypointRecallConfig = KeypointRecallConfig()
+                        ) -> py_trees.behaviour.Behaviour:
     children = []
     for step in steps:
         label = step.label
@@ -86,6 +89,7 @@ def build_fold_sequence(fabric: str, steps: tuple[FoldStep, ...], leaves: SkillL
             BudgetGuard(name=f"budget before {label}", max_actions=config.max_actions, max_failures_in_row=10**9),
             Observe(name=f"observe before {label}", fabric=fabric, masker=perception.masker,
                     detector=perception.detector),
+            RecallKeypoints(name=f"recall keypoints before {label}", config=recall),
             RecordAttempt(name=f"record {label}", child=run, swallow_failure=False)])
         children.append(py_trees.decorators.Retry(name=f"fold step ({label})", child=attempt,
                                                   num_failures=config.max_failures_in_row))

@@ -1,0 +1,57 @@
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from fakes import FakeWorld, fake_leaves, fake_perception, flat_tshirt_uv, keypoint_set, setup_kwargs
+from trees.builtin import fold_tshirt
+from trees.config import KeypointRecallConfig, TreeConfig
+from trees.keys import FAILURE_REASON_KEY
+from trees.recall import RECALLED_KEY, recall
+
+BB = py_trees.blackboard.Blackboard
+
+
+def test_recall_fills_only_undetected_keypoints_away_from_picks_and_on_cloth():
+    uv = flat_tshirt_uv()
+    before = keypoint_set("tshirt", uv)
+    now = keypoint_set("tshirt", {"right_sleeve": (57.0, 23.0)})  # only one found now
+    mask = np.ones((64, 64), bool)
+    mask[30:50, 14:34] = False  # the cloth has left the left waist corner's neighbourhood
+    merged, names = recall(now, before, mask, [uv["left_sleeve"]], KeypointRecallConfig(moved_radius_px=10))
+    assert merged.uv("right_sleeve").tolist() == [57.0, 23.0]  # a fresh detection wins
+    assert merged.get("left_sleeve") is None  # picked by the last fold: it moved
+    assert merged.get("left_waist") is None  # no cloth under it any more
+    assert set(names) == {"left_shoulder", "right_shoulder", "right_waist"}
+    off, none = recall(now, before, mask, [], KeypointRecallConfig(enabled=False))
+    assert off is now and none == ()
+
+
+def _run(world, config, lose_after_first=True):
+    root = fold_tshirt(config=config, leaves=fake_leaves(world), perception=fake_perception(world))
+    tree = py_trees.trees.BehaviourTree(root)
+    tree.setup(timeout=5, **setup_kwargs(world))
+    for _ in range(500):
+        tree.tick()
+        if lose_after_first and len(world.calls) == 1:
+            world.uv = {}  # the detector finds nothing on the partly folded shirt
+        if root.status != Status.RUNNING:
+            break
+    return root
+
+
+def test_fold_sequence_goes_on_with_keypoints_the_last_folds_left_alone():
+    world = FakeWorld(coverage=0.9)
+    uv = flat_tshirt_uv()
+    root = _run(world, TreeConfig(recall=KeypointRecallConfig(moved_radius_px=10)))
+    assert root.status == Status.SUCCESS, BB.get(FAILURE_REASON_KEY)
+    assert [s for _, s, _ in world.calls] == ["pick_place", "pick_place", "fold"]
+    assert world.calls[1][2].pick_px == uv["right_sleeve"]
+    assert "right_sleeve" not in BB.get(RECALLED_KEY)  # picked by the second fold: not recalled for the third
+    assert "left_shoulder" in BB.get(RECALLED_KEY)
+
+
+def test_without_recall_the_second_sleeve_fails_for_missing_keypoints():
+    world = FakeWorld(coverage=0.9)
+    root = _run(world, TreeConfig(recall=KeypointRecallConfig(enabled=False)))
+    assert root.status == Status.FAILURE
+    assert "needs keypoints" in BB.get(FAILURE_REASON_KEY)

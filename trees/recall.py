@@ -1,0 +1,102 @@
+"""Keypoints remembered across fold steps.
+
+Each fold step re-detects keypoints, but a partly folded garment is not what the detectors were
+made for: on the dry-run T-shirt, after the first sleeve fold the heuristic detector found none
+of the keypoints the second sleeve needs (shoulder, cuff and waist corners of the untouched side,
+all still where they were). A keypoint missing now is therefore taken from the previous step's
+set when nothing since has been picked near it and the current mask still has cloth under it;
+a fresh detection always wins. The recalled names go on the blackboard and into the trace.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import py_trees
+from py_trees.common import Access, Status
+
+from perception.keypoints.base import Keypoint, KeypointSet
+from skills.params import FoldParams, PickPlaceParams
+from trees.config import KeypointRecallConfig
+from trees.keys import ACTION_LOG_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY
+
+RECALL_MEMORY_KEY = "/fold/keypoint_memory"  # trees.recall.RecallMemory
+RECALLED_KEY = "/fold/recalled_keypoints"  # tuple[str, ...] recalled for the current fold step
+
+
+@dataclass(frozen=True)
+class RecallMemory:
+    keypoints: KeypointSet
+    log_length: int  # len(action log) when stored: later executed attempts may have moved cloth
+
+
+def picked_pixels(params) -> list[tuple[float, float]]:
+    """The grasp pixels of a fold-phase skill's parameters (where it moved the cloth from)."""
+    if isinstance(params, PickPlaceParams):
+        return [tuple(params.pick_px)]
+    if isinstance(params, FoldParams):
+        return [tuple(p) for p in params.picks_px]
+    return []
+
+
+def _on_cloth(mask: np.ndarray, uv: np.ndarray, window_px: int) -> bool:
+    """Cloth within ``window_px`` of the point: corners and cuffs sit on the mask's edge, a pixel
+    or two either side of it."""
+    c, r = int(round(uv[0])), int(round(uv[1]))
+    patch = mask[max(r - window_px, 0): r + window_px + 1, max(c - window_px, 0): c + window_px + 1]
+    return bool(patch.any())
+
+
+def recall(fresh: KeypointSet, remembered: KeypointSet | None, mask: np.ndarray,
+           moved_px: list[tuple[float, float]], config: KeypointRecallConfig) -> tuple[KeypointSet, tuple[str, ...]]:
+    """``fresh`` with its undetected keypoints filled from ``remembered`` where still valid."""
+    if not config.enabled or remembered is None or remembered.fabric != fresh.fabric:
+        return fresh, ()
+    moved = np.asarray(moved_px, dtype=float).reshape(-1, 2)
+    out, recalled = [], []
+    for kp in fresh.keypoints:
+        old = remembered.get(kp.name)
+        if kp.visible or old is None:
+            out.append(kp)
+            continue
+        uv = np.asarray(old.uv_px, dtype=float)
+        near_pick = len(moved) and float(np.min(np.linalg.norm(moved - uv, axis=1))) < config.moved_radius_px
+        if near_pick or not _on_cloth(mask, uv, config.on_cloth_window_px):
+            out.append(kp)
+            continue
+        out.append(Keypoint(kp.name, old.uv_px, old.confidence, True))
+        recalled.append(kp.name)
+    return replace(fresh, keypoints=tuple(out)), tuple(recalled)
+
+
+class RecallKeypoints(py_trees.behaviour.Behaviour):
+    """After a fold step's Observe: fill undetected keypoints from the last step's set (``recall``)."""
+
+    def __init__(self, name: str, config: KeypointRecallConfig = KeypointRecallConfig()):
+        super().__init__(name=name)
+        self.config = config
+        self.bb = self.attach_blackboard_client(name=name)
+        self.bb.register_key(OBS_KEYPOINTS_KEY, access=Access.WRITE)
+        self.bb.register_key(OBS_MASK_KEY, access=Access.READ)
+        self.bb.register_key(ACTION_LOG_KEY, access=Access.READ)
+        self.bb.register_key(RECALL_MEMORY_KEY, access=Access.WRITE)
+        self.bb.register_key(RECALLED_KEY, access=Access.WRITE)
+
+    def update(self) -> Status:
+        fresh = self.bb.get(OBS_KEYPOINTS_KEY)
+        log = tuple(self.bb.get(ACTION_LOG_KEY)) if self.bb.exists(ACTION_LOG_KEY) else ()
+        memory = self.bb.get(RECALL_MEMORY_KEY) if self.bb.exists(RECALL_MEMORY_KEY) else None
+        if memory is not None and memory.log_length > len(log):
+            memory = None  # from an earlier episode: its log was reset
+        merged, recalled = fresh, ()
+        if memory is not None:
+            since = [r for r in log[memory.log_length:] if r.executed]
+            # Unfold actions since then move the cloth anywhere: nothing remembered is trusted.
+            if not any(r.phase != "fold" for r in since):
+                moved = [p for r in since for p in picked_pixels(r.params)]
+                merged, recalled = recall(fresh, memory.keypoints, self.bb.get(OBS_MASK_KEY), moved, self.config)
+        self.bb.set(OBS_KEYPOINTS_KEY, merged)
+        self.bb.set(RECALLED_KEY, recalled)
+        self.bb.set(RECALL_MEMORY_KEY, RecallMemory(merged, len(log)))
+        self.feedback_message = f"recalled {', '.join(recalled)}" if recalled else "nothing recalled"
+        return Status.SUCCESS
