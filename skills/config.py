@@ -37,10 +37,12 @@ class GraspMotionConfig:
 class FlingConfig:
     """Fling: grasp two points, lift, stretch until taut (front camera), lift clear, swing, release.
 
-    Defaults: lift 0.3 m and ~2-3 cm stretch steps until the midpoint stops moving (FlingBot /
-    Cloth Funnels), width <= 0.7 m, swing 0.3 m forward then 0.25 m back while lowering to 6 cm
-    (peer sims: 0.6-0.8 m/s, real 0.25-0.6 m widths). A straight-down Gen3 tool tops out near
-    0.57 m, so above ``tilt_above_m`` the grippers lean inward by ``fling_tilt_rad``.
+    Defaults: ~2-3 cm stretch steps until the top edge is straight (FlingBot / Cloth Funnels),
+    width <= 0.7 m, swing 0.38 m forward at 0.62 m (about the Gen3's reach there), then down and
+    back through the lay-down points to a release 6 cm up. Tuned in pybullet on crumpled-towel seeds
+    0, 3, 5, 6, 7 (``python -m benchmarks.skills --only fling`` reports all ten). A straight-down
+    Gen3 tool tops out near 0.57 m, so above ``tilt_above_m`` the grippers lean inward by
+    ``fling_tilt_rad``.
     """
 
     grasp: GraspMotionConfig = field(default_factory=GraspMotionConfig)
@@ -49,7 +51,10 @@ class FlingConfig:
     min_width_m: float = 0.30  # tilted inward, closer grippers collide (clearance check)
     max_width_m: float = 0.70
     stretch_step_m: float = 0.03
-    taut_sag_m: float = 0.025  # top edge midpoint this close to the grippers' line = stretched
+    # Top edge midpoint this close to the grippers' line = stretched. At 2.5 cm the stretch stopped
+    # at 0.33 m on towel seed 3's 0.4 m edge and its far edge hung gathered (coverage 0.40; 0.64
+    # at 1.5 cm and at 1 cm).
+    taut_sag_m: float = 0.015
     sag_settled_m: float = 0.01  # ... or the sag changed less than this over one step
     fling_height_m: float = 0.62
     tilt_above_m: float = 0.40
@@ -60,7 +65,7 @@ class FlingConfig:
     hang_s: float = 0.3  # let the lifted cloth stop swinging before the fling
     # Pass through the swing's via points without stopping (False: rest at each of them).
     swing_blend: bool = True
-    swing_forward_m: float = 0.30
+    swing_forward_m: float = 0.38  # 0.45 is out of the left arm's reach at 0.62 m
     # (back from the front point, height) of the tools between the forward swing and the release:
     # lay the cloth down front to back. Without air drag the swing cannot throw the towel flat; a
     # fast back-and-down pull from the front drags its far edge back with it (seed 0: lands

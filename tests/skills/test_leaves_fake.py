@@ -6,6 +6,7 @@ import pytest
 from py_trees.common import Status
 
 from kinematics.errors import ConfigError
+from skills.config import FlingConfig
 from skills.fling import Fling
 from skills.fold import Fold
 from skills.params import (OBS_FRAME_KEY, OBS_MASK_KEY, SKILL_RESULT_KEY, FoldParams, LineGraspParams,
@@ -65,9 +66,10 @@ def test_fling_runs_to_success_one_period_per_tick_and_stretches_until_taut(dual
     assert result().success and result().caught_cloth and result().skill == "fling"
     log = leaf.stretch_log
     assert log.stop_reason.startswith(("taut", "sag settled")), log
-    # grasped 0.48 m apart, the fake sheet is taut at 0.6 m: the stretch must stop near it
+    # grasped 0.48 m apart, the fake sheet is taut at 0.6 m: the stretch must stop near it, at most
+    # one step past (at 0.598 m the rope still sags 2.1 cm, above the 1.5 cm taut threshold)
     assert log.widths_m[0] == pytest.approx(0.48, abs=0.005) and len(log.widths_m) >= 3
-    assert 0.55 <= log.widths_m[-1] <= 0.61
+    assert 0.55 <= log.widths_m[-1] <= 0.60 + FlingConfig().stretch_step_m + 1e-9
     assert ("open", "left") in be.log and ("open", "right") in be.log
     assert not any(be.holding.values())
     assert np.allclose(be.q, dual_arm.q_home_rad, atol=1e-6)  # retreated to where it began
