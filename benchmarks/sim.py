@@ -2,7 +2,8 @@
 
     python -m benchmarks.sim                 # ms per physics step + scripted-episode real-time factor
     python -m benchmarks.sim --levers        # same episode with each speed lever switched off
-    python -m benchmarks.sim --resolution    # coverage after the episode: default vs 2x finer mesh
+    python -m benchmarks.sim --resolution [--trials 5] [--episode place|fling]
+                                             # mean final coverage over seeded starts: default vs 2x finer mesh
     python -m benchmarks.sim --stability [--seeds 50] [--state crumpled] [--log run.jsonl]
                                              # explosions / fall-through over seeds (resumable log)
     python -m benchmarks.sim --agreement [--states 10]  # camera-mask vs mesh coverage per garment
@@ -81,14 +82,22 @@ class EpisodeResult:
         return self.sim_s / self.wall_s
 
 
-def scripted_episode(config: WorldConfig, label: str = "default", early_settle: bool = True) -> EpisodeResult:
-    """Flat start; grasp two edge points, lift, fling forward and back down, release, settle;
-    pick a keypoint and place it at its flat position; settle."""
+def _seeded_flat(w, seed: int | None) -> None:
+    """The ``flat`` initial state of ``seed`` (small random yaw and shift), or the exact flat mesh."""
+    if seed is not None:
+        StateGenerator(StateConfig(fresh_process=False)).generate(w, "flat", seed)
+
+
+def scripted_episode(config: WorldConfig, label: str = "default", early_settle: bool = True,
+                     start_seed: int | None = None) -> EpisodeResult:
+    """Flat start (``start_seed``: the seeded ``flat`` state); grasp two edge points, lift, fling
+    forward and back down, release, settle; pick a keypoint and place it at its flat position; settle."""
     kind = config.garment.kind
     (kp_left, kp_right), kp_place = _EPISODE_POINTS[kind]
     with PybulletWorld(config) as w:
         arms = ScriptedArms(w)
         hold_s = 2.5
+        _seeded_flat(w, start_seed)
 
         def settle():
             w.hold(hold_s, until_settled=early_settle)
@@ -168,18 +177,90 @@ def run_levers(kinds) -> None:
                                             "self-collision off, 240 Hz"))
 
 
-def run_resolution(kinds) -> None:
-    print("coverage after the same episode: default mesh vs 2x finer (half the edge length):")
+@dataclass(frozen=True)
+class PlaceResult:
+    kind: str
+    label: str
+    nodes: int
+    seed: int
+    coverage_lifted: float  # while the corner is held 0.12 m up over its target
+    coverage_final: float
+    wall_s: float
+
+
+# A corner folded 60 % of the way to the garment centre: one grasp, no fling, nothing chaotic.
+_PLACE_POINT = {"towel": "corner3", "tshirt": "right_waist"}
+
+
+def place_episode(config: WorldConfig, seed: int, label: str = "default") -> PlaceResult:
+    """Seeded flat start; grasp a corner, lift 0.12 m, carry it 60 % of the way to the garment
+    centre, lower to 2 cm, release, settle."""
+    kind = config.garment.kind
+    with PybulletWorld(config) as w:
+        t_wall = time.perf_counter()
+        arms = ScriptedArms(w)
+        _seeded_flat(w, seed)
+        node = w.garment.keypoints[_PLACE_POINT[kind]]
+        nodes = w.cloth_nodes_m()
+        start, centre = nodes[node], nodes.mean(axis=0)
+        target = start + 0.6 * (centre - start)
+        arm = "right" if start[0] >= 0 else "left"
+        arms.move({arm: start + [0, 0, 0.08]})
+        arms.move({arm: start + [0, 0, 0.004]})
+        if not w.close_gripper(arm).caught_cloth:
+            raise FabricFoldError(f"place episode grasp missed the {kind}")
+        arms.move({arm: start + [0, 0, 0.12]})
+        arms.move({arm: [target[0], target[1], 0.12]})
+        lifted = w.mesh_coverage()
+        arms.move({arm: [target[0], target[1], 0.02]})
+        w.open_gripper(arm)
+        w.settle(2.5)
+        problem = stability_problem(w.cloth_nodes_m(), max_sink_m=0.01)
+        if problem:
+            raise ClothUnstable(f"{kind} place episode ended with {problem}")
+        return PlaceResult(kind, label, w.garment.n_nodes, seed, lifted, w.mesh_coverage(),
+                           time.perf_counter() - t_wall)
+
+
+def _mean_se(x) -> tuple[float, float]:
+    x = np.asarray(x, dtype=float)
+    return float(x.mean()), float(x.std(ddof=1) / np.sqrt(len(x))) if len(x) > 1 else float("nan")
+
+
+def _compare(what: str, coarse, fine, tolerance: float = 0.03) -> bool:
+    (mc, sc), (mf, sf) = _mean_se(coarse), _mean_se(fine)
+    diff, se = mc - mf, float(np.hypot(sc, sf))
+    paired = np.asarray(coarse) - np.asarray(fine)
+    ok = abs(diff) <= tolerance
+    print(f"  {what}: default {mc:.3f} +- {sc:.3f} (SE), 2x finer {mf:.3f} +- {sf:.3f}; "
+          f"difference of means {diff:+.3f} +- {se:.3f}; per-seed |difference| mean {np.abs(paired).mean():.3f} "
+          f"max {np.abs(paired).max():.3f}  -> {'within' if ok else 'OUTSIDE'} {tolerance}", flush=True)
+    return ok
+
+
+def run_resolution(kinds, trials: int, episodes=("place", "fling")) -> bool:
+    """Mean final coverage over ``trials`` seeded flat starts, default mesh vs 2x finer (half the
+    edge, 480 Hz). The fling episode is chaotic (one trajectory says little), the corner place is not."""
+    print(f"coverage after the same episodes, {trials} seeded flat starts each: default mesh vs 2x finer "
+          "(half the edge length, 480 Hz):", flush=True)
+    all_ok = True
     for kind in kinds:
-        res = []
+        finals = {}
         for scale, label in ((1.0, "default mesh"), (0.5, "2x finer mesh")):
-            spec = _spec(kind, scale)
-            cfg = WorldConfig(garment=spec, physics_hz=480.0 if scale < 1 else None)
-            r = scripted_episode(cfg, label)
-            _print_episode(r)
-            res.append(r)
-        print(f"  {kind}: |coverage difference| after fling {abs(res[0].coverage_after_fling - res[1].coverage_after_fling):.3f}"
-              f", final {abs(res[0].coverage_final - res[1].coverage_final):.3f}", flush=True)
+            cfg = WorldConfig(garment=_spec(kind, scale), physics_hz=480.0 if scale < 1 else None)
+            for seed in range(trials):
+                if "place" in episodes:
+                    r = place_episode(cfg, seed, label)
+                    finals.setdefault(("place", scale), []).append(r.coverage_final)
+                    print(f"  {kind:6s} {label:14s} place seed {seed}  nodes {r.nodes:4d}  coverage lifted "
+                          f"{r.coverage_lifted:.3f} final {r.coverage_final:.3f}  ({r.wall_s:.0f} s wall)", flush=True)
+                if "fling" in episodes:
+                    e = scripted_episode(cfg, f"{label} seed {seed}", start_seed=seed)
+                    finals.setdefault(("fling", scale), []).append(e.coverage_final)
+                    _print_episode(e)
+        for ep in episodes:
+            all_ok &= _compare(f"{kind} {ep} episode final coverage", finals[(ep, 1.0)], finals[(ep, 0.5)])
+    return all_ok
 
 
 def _read_log(path) -> dict:
@@ -292,6 +373,8 @@ def main(argv=None) -> int:
     ap.add_argument("--agreement", action="store_true", help="camera vs mesh coverage on --states states")
     ap.add_argument("--states", type=int, default=10)
     ap.add_argument("--seeds", type=int, default=50)
+    ap.add_argument("--trials", type=int, default=5, help="resolution: seeded starts per mesh")
+    ap.add_argument("--episode", action="append", choices=("place", "fling"), help="resolution: which episodes")
     ap.add_argument("--seed-start", type=int, default=0)
     ap.add_argument("--state", action="append", dest="state_names", help="stability: only these states")
     ap.add_argument("--log", help="stability: JSON-lines log, one record per seed; resumes from it")
@@ -305,7 +388,7 @@ def main(argv=None) -> int:
     if a.levers:
         run_levers(kinds)
     elif a.resolution:
-        run_resolution(kinds)
+        return 0 if run_resolution(kinds, a.trials, tuple(a.episode or ("place", "fling"))) else 1
     else:
         run_speed(kinds)
     return 0
