@@ -135,6 +135,32 @@ class FlingTrial:
     stretch_width_m: float
     stretch_reason: str
     wall_s: float
+    # Farthest held node from the grasped keypoints, measured on the flat mesh: a few cm is the
+    # keypoint's own patch; more means the gripper also anchored another layer of the pile.
+    grasp_spread_m: float = float("nan")
+
+
+def _note_held_nodes(world) -> dict:
+    """Record the nodes each gripper anchors (the world forgets them at release)."""
+    held: dict = {}
+    close = world.close_gripper
+
+    def close_and_note(arm):
+        report = close(arm)
+        held[arm] = world.held_nodes(arm)
+        return report
+    world.close_gripper = close_and_note
+    return held
+
+
+def grasp_spread_m(world, held: dict, keypoints) -> float:
+    flat = world.garment.vertices_m[:, :2]
+    targets = flat[[world.garment.keypoints[k] for k in keypoints]]
+    nodes = [n for arm_nodes in held.values() for n in arm_nodes]
+    if not nodes:
+        return float("nan")
+    d = np.linalg.norm(flat[nodes][:, None, :] - targets[None, :, :], axis=2).min(axis=1)
+    return float(d.max())
 
 
 def fling_trial(garment: str, seed: int, rig: Rig | None = None) -> FlingTrial:
@@ -149,12 +175,13 @@ def fling_trial(garment: str, seed: int, rig: Rig | None = None) -> FlingTrial:
             a, b = "left_shoulder", "right_shoulder"
         observe(rig.world)
         py_trees.blackboard.Blackboard.set("/params/fling", line_params(rig.world, kp[a], kp[b]))
+        held = _note_held_nodes(rig.world)
         leaf = Fling("fling", "/params/fling")
         status, res, wall = run_leaf(leaf, rig)
         log = leaf.stretch_log
         return FlingTrial(seed, st.coverage, rig.world.mesh_coverage(), status.name, res.reason,
                           leaf.max_tracking_error_m, log.widths_m[-1] if log.widths_m else float("nan"),
-                          log.stop_reason, wall)
+                          log.stop_reason, wall, grasp_spread_m(rig.world, held, (a, b)))
     finally:
         rig.close()
 
@@ -395,6 +422,11 @@ def _default_fling():
     return FlingConfig()
 
 
+# Held nodes farther than this (flat mesh) from the grasped keypoint belong to another layer: the
+# keypoint's own patch is within ~4 cm (grasp radius 2 cm, 2.5 cm mesh spacing).
+FLING_CLEAN_SPREAD_M = 0.06
+
+
 def _summary(name, values, fmt="{:.3f}"):
     v = np.asarray(values, dtype=float)
     return f"{name}: mean {fmt.format(v.mean())}, min {fmt.format(v.min())}, max {fmt.format(v.max())} (n={len(v)})"
@@ -427,10 +459,16 @@ def main(argv=None) -> None:
             for t in trials:
                 print(f"fling {garment} seed {t.seed}: coverage {t.coverage_before:.3f} -> {t.coverage_after:.3f} "
                       f"[{t.status} {t.reason}] stretch {t.stretch_width_m:.2f} m ({t.stretch_reason}) "
+                      f"grasp spread {t.grasp_spread_m * 100:.0f} cm, "
                       f"track {t.max_tracking_error_m * 1000:.1f} mm, {t.wall_s:.1f} s wall")
             print(f"fling {garment}: mean coverage {np.mean([t.coverage_before for t in trials]):.3f} -> "
                   f"{np.mean([t.coverage_after for t in trials]):.3f} over {len(trials)} seeds; "
                   f"max tracking error {max(t.max_tracking_error_m for t in trials) * 1000:.1f} mm")
+            clean = [t for t in trials if t.grasp_spread_m <= FLING_CLEAN_SPREAD_M]
+            if clean:
+                print(f"fling {garment}, grasps within {FLING_CLEAN_SPREAD_M * 100:.0f} cm of the keypoints "
+                      f"(seeds {[t.seed for t in clean]}): mean coverage "
+                      f"{np.mean([t.coverage_before for t in clean]):.3f} -> {np.mean([t.coverage_after for t in clean]):.3f}")
     if args.only in ("", "drag"):
         trials = [drag_trial(s) for s in seeds]
         for t in trials:

@@ -1,12 +1,12 @@
 """Issue #4's claims in the real pybullet dry-run, on a few seeds (the 10-seed figures come from
-``python -m benchmarks.skills``). Grasp pixels come from the simulator's ground truth."""
+``python -m benchmarks.skills``). Grasp pixels come from the simulator's ground truth. The fling's
+coverage claim is in ``test_fling_pybullet.py``."""
 import numpy as np
 import py_trees
 import pytest
 from py_trees.common import Status
 
-from benchmarks.skills import (fling_trial, fold_trial, make_rig, observe, pick_place_trial,
-                               run_leaf)
+from benchmarks.skills import fold_trial, make_rig, observe, pick_place_trial, run_leaf
 from skills.fling import Fling
 from skills.params import SKILL_RESULT_KEY, LineGraspParams
 
@@ -18,19 +18,6 @@ def test_pick_place_puts_the_picked_point_within_3cm_of_the_place_point():
     for t in trials:
         assert t.status == "SUCCESS", t
         assert t.error_m <= 0.03, t
-
-
-def test_fling_of_a_crumpled_towel_by_adjacent_corners_spreads_it_and_tracks_the_plan():
-    # The issue asks for mean coverage >= 0.8; this fling does not get there (10-seed benchmark:
-    # 0.168 -> 0.416; these seeds 0.28 -> 0.68 and 0.15 -> 0.30), so the test pins what it does
-    # achieve: a clear gain on every seed, and the 1 cm tracking bound throughout.
-    trials = [fling_trial("towel", seed) for seed in (0, 1)]
-    for t in trials:
-        assert t.status == "SUCCESS", t
-        assert t.coverage_before <= 0.3, t
-        assert t.coverage_after >= t.coverage_before + 0.1, t
-        assert t.max_tracking_error_m <= 0.01, t
-    assert np.mean([t.coverage_after for t in trials]) >= 0.4, trials
 
 
 def test_fold_of_a_flat_towel_along_its_midline_mirrors_the_halves():
