@@ -30,12 +30,15 @@ class LineGraspParams:
 
 @dataclass(frozen=True)
 class PickPlaceParams:
-    """One-arm pick & place; ``arm=None`` lets the skill choose the arm that reaches both better."""
+    """One-arm pick & place; ``arm=None`` lets the skill choose the arm that reaches both better.
+    ``lift_m`` (above the higher of pick and place) overrides the skill's configured lift: a fold
+    carries its edge low so the rest of the garment is not dragged along."""
 
     pick_px: tuple[float, float]
     place_px: tuple[float, float]
     wrist_rad: float = 0.0
     arm: str | None = None
+    lift_m: float | None = None
 
 
 @dataclass(frozen=True)

@@ -44,7 +44,10 @@ def plan_pick_place(motion: MotionPlanner, inputs: SkillInputs,
     arm = choose_arm(motion, pick_m, places, rot, inputs.q_start_rad, arms)
     pick = Pose(pick_m, rot[arm])
     got = approach_and_grasp(motion, inputs.q_start_rad, {arm: pick}, cfg.grasp)
-    lift_z = max(pick_m[2], place_m[2]) + cfg.lift_height_m
+    lift = cfg.lift_height_m if params.lift_m is None else params.lift_m
+    if not (np.isfinite(lift) and lift > 0):
+        raise InvalidSkillInput(f"lift_m must be positive and finite, got {params.lift_m!r}")
+    lift_z = max(pick_m[2], place_m[2]) + lift
     up, over, down = ({arm: at_height(pick, lift_z)}, {arm: at_height(places[arm], lift_z)}, {arm: places[arm]})
     q_up, q_over, q_down = motion.chain(got.q_end_rad, [up, over, down])
     done = release_and_retreat(motion, q_down, (arm,), inputs.q_start_rad, cfg.grasp)

@@ -139,10 +139,15 @@ class TshirtFoldConfig:
     hem_mix: float = 0.9
     shoulder_pick_fraction: float = 0.95  # pick at hem + f * (shoulder - hem)
     shoulder_place_fraction: float = 0.2  # place at hem + f * (shoulder - hem)
+    # The sleeve's cuff is carried this high (m): at the unfold's 0.18 m the hanging sleeve dragged
+    # its shoulder ~45 px (~9 cm) inward (fold_tshirt from flat, seed 0).
+    sleeve_lift_m: float | None = 0.08
 
     def __post_init__(self):
         for n in ("hem_mix", "shoulder_pick_fraction", "shoulder_place_fraction"):
             _fraction(n, getattr(self, n))
+        if self.sleeve_lift_m is not None and not (math.isfinite(self.sleeve_lift_m) and self.sleeve_lift_m > 0):
+            raise ConfigError(f"sleeve_lift_m must be positive (or None for the skill's own), got {self.sleeve_lift_m!r}")
         if self.shoulder_place_fraction >= self.shoulder_pick_fraction:
             raise ConfigError("shoulder_place_fraction must be below shoulder_pick_fraction")
 
@@ -183,12 +188,18 @@ class KeypointRecallConfig:
 
     enabled: bool = True
     moved_radius_px: float = 40.0  # ~7 cm on the table at the overhead camera's scale
-    on_cloth_window_px: int = 4  # the mask must have cloth this close to a recalled keypoint
+    on_cloth_window_px: int = 4  # the mask must have cloth this close to a recalled keypoint ...
+    # ... else it moves to the nearest cloth pixel this close (fold_tshirt from flat, seed 0: the two
+    # sleeve folds pulled the shoulders ~45 px inward)
+    snap_radius_px: float = 60.0
 
     def __post_init__(self):
         if not (isinstance(self.moved_radius_px, (int, float)) and math.isfinite(self.moved_radius_px)
                 and self.moved_radius_px > 0):
             raise ConfigError(f"moved_radius_px must be positive, got {self.moved_radius_px!r}")
+        if not (isinstance(self.snap_radius_px, (int, float)) and math.isfinite(self.snap_radius_px)
+                and self.snap_radius_px >= self.on_cloth_window_px):
+            raise ConfigError(f"snap_radius_px must be finite and >= on_cloth_window_px, got {self.snap_radius_px!r}")
         if not isinstance(self.on_cloth_window_px, int) or self.on_cloth_window_px < 0:
             raise ConfigError(f"on_cloth_window_px must be a non-negative integer, got {self.on_cloth_window_px!r}")
 

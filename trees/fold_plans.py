@@ -46,7 +46,7 @@ def tshirt_sleeve(keypoints: KeypointSet, side: str, config: TshirtFoldConfig) -
     if norm < 1e-6:
         raise FoldPlanError(f"{side} shoulder coincides with the hem; cannot aim the {side} sleeve fold")
     place = shoulder + float(np.linalg.norm(sleeve - shoulder)) * direction / norm
-    return PickPlaceParams(pick_px=_px(sleeve), place_px=_px(place))
+    return PickPlaceParams(pick_px=_px(sleeve), place_px=_px(place), lift_m=config.sleeve_lift_m)
 
 
 def tshirt_shoulders_to_waist(keypoints: KeypointSet, config: TshirtFoldConfig) -> FoldParams:
