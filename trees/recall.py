@@ -4,7 +4,8 @@ Each fold step re-detects keypoints, but a partly folded garment is not what the
 made for: on the dry-run T-shirt, after the first sleeve fold the heuristic detector found none
 of the keypoints the second sleeve needs (shoulder, cuff and waist corners of the untouched side,
 all still where they were). A keypoint missing now is therefore taken from the previous step's
-set when nothing since has been picked near it and the current mask still has cloth under it;
+set when nothing since has been picked near it and the current mask still has cloth under it
+(or, when a fold nearby dragged it a little, at the nearest cloth pixel within a small radius);
 a fresh detection always wins. The recalled names go on the blackboard and into the trace.
 """
 from __future__ import annotations
@@ -39,12 +40,17 @@ def picked_pixels(params) -> list[tuple[float, float]]:
     return []
 
 
-def _on_cloth(mask: np.ndarray, uv: np.ndarray, window_px: int) -> bool:
-    """Cloth within ``window_px`` of the point: corners and cuffs sit on the mask's edge, a pixel
-    or two either side of it."""
-    c, r = int(round(uv[0])), int(round(uv[1]))
-    patch = mask[max(r - window_px, 0): r + window_px + 1, max(c - window_px, 0): c + window_px + 1]
-    return bool(patch.any())
+def _cloth_near(mask: np.ndarray, uv: np.ndarray, radius_px: float) -> np.ndarray | None:
+    """The cloth pixel (u, v) nearest to ``uv`` within ``radius_px``, or None."""
+    c, r, k = int(round(uv[0])), int(round(uv[1])), int(np.ceil(radius_px))
+    r0, c0 = max(r - k, 0), max(c - k, 0)
+    rows, cols = np.nonzero(mask[r0: r + k + 1, c0: c + k + 1])
+    if not len(rows):
+        return None
+    pts = np.stack([cols + c0, rows + r0], axis=1).astype(float)
+    d = np.linalg.norm(pts - uv, axis=1)
+    i = int(np.argmin(d))
+    return pts[i] if d[i] <= radius_px else None
 
 
 def recall(fresh: KeypointSet, remembered: KeypointSet | None, mask: np.ndarray,
@@ -61,10 +67,20 @@ def recall(fresh: KeypointSet, remembered: KeypointSet | None, mask: np.ndarray,
             continue
         uv = np.asarray(old.uv_px, dtype=float)
         near_pick = len(moved) and float(np.min(np.linalg.norm(moved - uv, axis=1))) < config.moved_radius_px
-        if near_pick or not _on_cloth(mask, uv, config.on_cloth_window_px):
+        if near_pick:
             out.append(kp)
             continue
-        out.append(Keypoint(kp.name, old.uv_px, old.confidence, True))
+        if _cloth_near(mask, uv, config.on_cloth_window_px) is not None:
+            out.append(Keypoint(kp.name, old.uv_px, old.confidence, True))
+            recalled.append(kp.name)
+            continue
+        # Dragged a little by a fold nearby (a shoulder when its sleeve goes over): the cloth's
+        # nearest edge pixel is where that corner went.
+        snapped = _cloth_near(mask, uv, config.snap_radius_px)
+        if snapped is None:
+            out.append(kp)
+            continue
+        out.append(Keypoint(kp.name, (float(snapped[0]), float(snapped[1])), 0.5 * old.confidence, True))
         recalled.append(kp.name)
     return replace(fresh, keypoints=tuple(out)), tuple(recalled)
 

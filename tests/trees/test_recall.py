@@ -17,11 +17,15 @@ def test_recall_fills_only_undetected_keypoints_away_from_picks_and_on_cloth():
     now = keypoint_set("tshirt", {"right_sleeve": (57.0, 23.0)})  # only one found now
     mask = np.ones((64, 64), bool)
     mask[30:50, 14:34] = False  # the cloth has left the left waist corner's neighbourhood
-    merged, names = recall(now, before, mask, [uv["left_sleeve"]], KeypointRecallConfig(moved_radius_px=10))
+    cfg = KeypointRecallConfig(moved_radius_px=10, snap_radius_px=6)
+    merged, names = recall(now, before, mask, [uv["left_sleeve"]], cfg)
     assert merged.uv("right_sleeve").tolist() == [57.0, 23.0]  # a fresh detection wins
     assert merged.get("left_sleeve") is None  # picked by the last fold: it moved
     assert merged.get("left_waist") is None  # no cloth under it any more
     assert set(names) == {"left_shoulder", "right_shoulder", "right_waist"}
+    # a larger snap radius finds where the dragged corner went: the cloth's nearest pixel
+    snapped, names = recall(now, before, mask, [uv["left_sleeve"]], KeypointRecallConfig(moved_radius_px=10, snap_radius_px=12))
+    assert "left_waist" in names and snapped.uv("left_waist").tolist() == [34.0, 40.0]
     off, none = recall(now, before, mask, [], KeypointRecallConfig(enabled=False))
     assert off is now and none == ()
 
