@@ -83,6 +83,12 @@ class FlingConfig:
             raise ConfigError(f"FlingConfig.min_width_m {self.min_width_m} must be below max_width_m {self.max_width_m}")
         if abs(self.forward_y_sign) != 1.0:
             raise ConfigError(f"FlingConfig.forward_y_sign must be +1 or -1, got {self.forward_y_sign}")
+        for point in self.lay_points_m:
+            ok = (isinstance(point, tuple) and len(point) == 2 and all(np.isfinite(v) for v in point)
+                  and point[0] >= 0 and point[1] > 0)
+            if not ok:
+                raise ConfigError("FlingConfig.lay_points_m must hold (back_m >= 0, height_m > 0) pairs, "
+                                  f"got {point!r}")
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,5 @@
-"""Fling (both arms): approach, grasp, lift, stretch until taut, lift clear, swing forward then
-back while lowering, release.
+"""Fling (both arms): approach, grasp, lift, stretch until taut, lift clear, swing forward, lay
+the cloth down front to back while lowering, release.
 
 Stretching is closed-loop: after each widening step the front camera's image says how far the
 cloth's top edge sags between the grippers (``skills.taut``); the stretch stops when it is flat,
@@ -63,7 +63,15 @@ def _swing_waypoints(motion: MotionPlanner, q_now: np.ndarray, width_m: float, c
 
 def plan_swing(motion: MotionPlanner, q_now: np.ndarray, width_m: float, q_home: np.ndarray,
                cfg: FlingConfig) -> list:
-    """From the stretched pose: lift clear, swing forward, down, back low, release, retreat."""
+    """From the stretched pose: lift clear, swing forward, down and back through the lay-down
+    points, release, retreat.
+
+    Without air drag the forward swing only tilts the hanging cloth (towel seed 0: far edge 0.2 m
+    up at the front); it cannot throw it flat. So the tools come down near the front, where the
+    cloth's far edge lands, and then go back low, laying the rest of it out behind them. With
+    ``swing_blend`` the via points are passed without stopping (towel seeds 0, 6, 7: mean coverage
+    0.786 blended, 0.766 resting at each).
+    """
     q_high, *q_rest = _swing_waypoints(motion, q_now, width_m, cfg)
     if cfg.swing_blend:
         traj = motion.planner.plan_waypoints([q_high, *q_rest], stop_at_waypoints=False)
