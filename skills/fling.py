@@ -69,8 +69,8 @@ def plan_swing(motion: MotionPlanner, q_now: np.ndarray, width_m: float, q_home:
     Without air drag the forward swing only tilts the hanging cloth (towel seed 0: far edge 0.2 m
     up at the front); it cannot throw it flat. So the tools come down near the front, where the
     cloth's far edge lands, and then go back low, laying the rest of it out behind them. With
-    ``swing_blend`` the via points are passed without stopping (towel seeds 0, 6, 7: mean coverage
-    0.786 blended, 0.766 resting at each).
+    ``swing_blend`` the via points are passed without stopping (towel seeds 0, 6, 7 with a 0.30 m
+    forward swing: mean coverage 0.786 blended, 0.766 resting at each).
     """
     q_high, *q_rest = _swing_waypoints(motion, q_now, width_m, cfg)
     if cfg.swing_blend:
