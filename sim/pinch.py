@@ -39,7 +39,8 @@ def point_triangle_distance_m(point_m: np.ndarray, corners_m: np.ndarray) -> np.
 
 
 def pinched_nodes(nodes_m: np.ndarray, triangles: np.ndarray, pinch_m: np.ndarray, radius_m: float,
-                  min_nodes: int) -> list[int]:
+                  min_nodes: int, rest_nodes_m: np.ndarray | None = None,
+                  max_rest_spread_m: float | None = None) -> list[int]:
     """Node indices caught by a gripper closing at ``pinch_m``: the nodes within ``radius_m``; when
     the region falls between nodes, the corners of the triangles passing within it; when that is
     fewer than ``min_nodes``, topped up with the nearest nodes within twice the radius (one node
@@ -47,6 +48,12 @@ def pinched_nodes(nodes_m: np.ndarray, triangles: np.ndarray, pinch_m: np.ndarra
 
     Triangles count only when no node is inside, so on a mesh fine enough for nodes to be caught
     (the towel's 2.5 cm) the patch is what it always was.
+
+    With ``rest_nodes_m`` (the flat mesh) only the layer the fingers meet is caught: nodes whose
+    rest position lies within ``max_rest_spread_m`` of the nearest caught node's. Without
+    self-collision (the towel) the layers of a pile pass through each other, and a pinch region
+    on a corner also held nodes 32-53 cm away on the cloth (4 of 10 crumpled seeds), so the
+    lifted towel hung folded.
     """
     nodes_m = np.asarray(nodes_m, dtype=float)
     dist = np.linalg.norm(nodes_m - pinch_m, axis=1)
@@ -57,7 +64,13 @@ def pinched_nodes(nodes_m: np.ndarray, triangles: np.ndarray, pinch_m: np.ndarra
             caught = set(tri[point_triangle_distance_m(pinch_m, nodes_m[tri]) <= radius_m].reshape(-1).tolist())
     if not caught:
         return []
+    same_layer = np.ones(len(nodes_m), bool)
+    if rest_nodes_m is not None and max_rest_spread_m is not None:
+        rest = np.asarray(rest_nodes_m, dtype=float)
+        first = min(caught, key=lambda i: dist[i])
+        same_layer = np.linalg.norm(rest - rest[first], axis=1) <= max_rest_spread_m
+        caught = {i for i in caught if same_layer[i]}
     if len(caught) < min_nodes:
-        near = np.argsort(dist)[:min_nodes]
-        caught |= set(near[dist[near] <= 2 * radius_m].tolist())
+        near = [i for i in np.argsort(dist) if same_layer[i]][:min_nodes]
+        caught |= {int(i) for i in near if dist[i] <= 2 * radius_m}
     return sorted(int(i) for i in caught)

@@ -51,6 +51,10 @@ class WorldConfig:
     table_half_extent_m: tuple[float, float] = (1.0, 0.8)
     grasp_radius_m: float = 0.02
     min_grasp_nodes: int = 3
+    # A gripper holds the layer its fingers meet: caught nodes lie within this distance of the
+    # nearest one on the flat cloth (None: every layer inside the pinch region, which on the
+    # towel, whose layers pass through each other, grabbed nodes up to 53 cm apart on the cloth).
+    grasp_layer_spread_m: float | None = 0.06
     settle_speed_m_s: float = 0.03
     settle_periods: int = 3
     skip_resting_physics: bool = True
@@ -67,6 +71,8 @@ class WorldConfig:
             raise ConfigError(f"physics_hz must be in [120, 2000] (coarser explodes), got {self.physics_hz}")
         if not 0 < self.control_period_s <= 0.2:
             raise ConfigError(f"control_period_s must be in (0, 0.2], got {self.control_period_s}")
+        if self.grasp_layer_spread_m is not None and not self.grasp_layer_spread_m > 0:
+            raise ConfigError(f"WorldConfig.grasp_layer_spread_m must be positive or None, got {self.grasp_layer_spread_m}")
         for n in ("grasp_radius_m", "settle_speed_m_s", "start_tolerance_rad"):
             if not getattr(self, n) > 0:
                 raise ConfigError(f"WorldConfig.{n} must be positive, got {getattr(self, n)}")
@@ -269,7 +275,8 @@ class PybulletWorld:
         self.arms.set_fingers(arm, closed=True)
         pinch = self.arms.link_position_m(arm)
         inside = pinched_nodes(self.cloth.nodes_m(), self.mesh.triangles, pinch, self.config.grasp_radius_m,
-                               self.config.min_grasp_nodes)
+                               self.config.min_grasp_nodes, rest_nodes_m=self._flat_nodes,
+                               max_rest_spread_m=self.config.grasp_layer_spread_m)
         # A node already anchored to the other gripper stays there (one anchor per node).
         other = set().union(*(self._held_nodes(a) for a in ARMS if a != arm))
         inside = [int(i) for i in inside if int(i) not in other]

@@ -31,3 +31,13 @@ def test_a_lone_node_is_topped_up_with_its_nearest_neighbours():
     nodes = np.array([[0.0, 0, 0], [0.03, 0, 0], [0.0, 0.035, 0], [0.5, 0.5, 0]])
     got = pinched_nodes(nodes, np.zeros((0, 3), int), np.array([0.0, 0.0, 0.005]), 0.02, 3)
     assert got == [0, 1, 2]
+
+
+def test_only_the_layer_the_fingers_meet_is_caught():
+    # two nodes of the top layer at the pinch, a third node of another layer passing through it
+    rest = np.array([[0.0, 0, 0], [0.02, 0, 0], [0.40, 0, 0], [0.03, 0.0, 0]])
+    now = np.array([[0.0, 0, 0.004], [0.015, 0, 0.004], [0.005, 0.005, 0.0], [0.03, 0.0, 0.004]])
+    pinch = np.array([0.0, 0.0, 0.008])
+    assert 2 in pinched_nodes(now, np.zeros((0, 3), int), pinch, 0.02, 3)
+    got = pinched_nodes(now, np.zeros((0, 3), int), pinch, 0.02, 3, rest_nodes_m=rest, max_rest_spread_m=0.06)
+    assert got == [0, 1, 3]
