@@ -4,8 +4,10 @@
   T-shirt's shoulders or hem corners); then lines through the mask centroid, the principal axis first, then its perpendicular, then
   other angles by the cloth's span; ``width_px=None`` so the grasps sit at the mask's extremes on
   the line (DextAIRity's rule, which the fling skill applies to the same mask).
-- pick_place: the mask points farthest from the centroid (one per direction), pulled outward
-  along centroid -> point; a cloth off the view centre prefers pulls back toward it.
+- pick_place: with towel keypoints where exactly one corner is missing (folded over or under),
+  first the cloth nearest the corner's expected place (the parallelogram of the other three) is
+  pulled out to it; then the mask points farthest from the centroid (one per direction), pulled
+  outward along centroid -> point; a cloth off the view centre prefers pulls back toward it.
 - pick_drag (FabricFolding): one grasp holds the cloth near the mask centre, the other pulls an
   edge point away from the centre. With T-shirt keypoints the side whose sleeve is missing or
   shorter than its flat length is dragged first.
@@ -38,6 +40,7 @@ class GeometricGraspConfig:
     edge_inset_px: float = 4.0  # grasp this far inside the mask edge, so the fingers close on cloth
     min_fling_width_px: float = 40.0
     pull_px: float = 40.0  # pick & place pull distance
+    corner_overshoot_frac: float = 0.1  # a missing corner's pull goes this much past its expected place
     min_pick_separation_rad: float = np.deg2rad(30)  # between pick & place candidates around the centroid
     # pick & place value += recentre_weight * cos(pull, toward the view centre), scaled up to full
     # weight as the cloth's centre lies up to recentre_scale_px off the view centre
@@ -132,7 +135,7 @@ class GeometricGraspPolicy:
         if primitive == "fling":
             acts = self._fling_edges(geo, keypoints) + self._fling(geo)
         elif primitive == "pick_place":
-            acts = self._pick_place(geo, self._view_centre(frame, geo))
+            acts = self._missing_corner_pulls(geo, keypoints) + self._pick_place(geo, self._view_centre(frame, geo))
         else:
             acts = self._pick_drag(geo, keypoints)
         acts.sort(key=lambda a: -a.value)
@@ -268,6 +271,34 @@ class GeometricGraspPolicy:
             if len(chosen) >= int(2 * np.pi / cfg.min_pick_separation_rad):
                 break
         return out
+
+    def _missing_corner_pulls(self, geo: MaskGeometry, kps: KeypointSet | None) -> list[GraspAction]:
+        """A towel whose corners were found but one: pull the cloth at the fold out to where that
+        corner belongs. Without it a mild towel with one corner folded under kept failing the gate
+        while the outward pulls moved the other corners (dry-run, mild seed 1: 0.96 -> 0.65 in 5)."""
+        if kps is None or kps.fabric != "towel":
+            return []
+        names = [f"corner{i}" for i in range(1, 5)]
+        found = {n: kps.uv(n) for n in names if kps.uv(n) is not None}
+        if len(found) != 3:
+            return []
+        missing = next(n for n in names if n not in found)
+        i = names.index(missing)
+        opposite = names[(i + 2) % 4]
+        neighbours = [names[(i + 1) % 4], names[(i + 3) % 4]]
+        target = found[neighbours[0]] + found[neighbours[1]] - found[opposite]
+        pick = self._nearest_cloth(geo, target)
+        d = target - pick
+        dist = float(np.linalg.norm(d))
+        if dist < self.config.edge_inset_px:
+            return []  # the cloth already reaches it: nothing is folded there
+        pick = pick - self.config.edge_inset_px * d / dist  # inside the edge, so the fingers close on cloth
+        place = target + self.config.corner_overshoot_frac * (target - pick)
+        if not self.reachable(np.stack([pick, place]), geo.mask.shape).all():
+            return []
+        # Outranks every outward pull (their values are at most 1 + recentre_weight).
+        return [GraspAction("pick_place", (float(pick[0]), float(pick[1])), float(np.arctan2(d[1], d[0])),
+                            float(np.linalg.norm(place - pick)), 0.0, value=2.0 + self.config.recentre_weight)]
 
     # ---- pick & drag ----
     def _pick_drag(self, geo: MaskGeometry, keypoints: KeypointSet | None) -> list[GraspAction]:
