@@ -6,7 +6,8 @@ of the keypoints the second sleeve needs (shoulder, cuff and waist corners of th
 all still where they were). A keypoint missing now is therefore taken from the previous step's
 set when nothing since has been picked near it and the current mask still has cloth under it
 (or, when a fold nearby dragged it a little, at the nearest cloth pixel within a small radius);
-a fresh detection always wins. The recalled names go on the blackboard and into the trace.
+a fresh detection always wins. A towel with three corners known gets its fourth from the
+parallelogram. The recalled names go on the blackboard and into the trace.
 """
 from __future__ import annotations
 
@@ -85,6 +86,30 @@ def recall(fresh: KeypointSet, remembered: KeypointSet | None, mask: np.ndarray,
     return replace(fresh, keypoints=tuple(out)), tuple(recalled)
 
 
+def complete_towel_corner(keypoints: KeypointSet, mask: np.ndarray, config: KeypointRecallConfig
+                          ) -> tuple[KeypointSet, tuple[str, ...]]:
+    """A folded towel is still a rectangle: with three corners known the fourth is the
+    parallelogram's, moved onto the nearest cloth within ``snap_radius_px`` (none there: left out).
+    Half-folded towels are not what the detectors saw in training; on the mild towel, seed 1, the
+    second fold stopped for want of one corner the other three placed."""
+    if keypoints.fabric != "towel":
+        return keypoints, ()
+    names = [f"corner{i}" for i in range(1, 5)]
+    found = {n: keypoints.uv(n) for n in names if keypoints.uv(n) is not None}
+    if len(found) != 3:
+        return keypoints, ()
+    missing = next(n for n in names if n not in found)
+    i = names.index(missing)
+    guess = found[names[(i + 1) % 4]] + found[names[(i + 3) % 4]] - found[names[(i + 2) % 4]]
+    spot = _cloth_near(mask, guess, config.snap_radius_px)
+    if spot is None:
+        return keypoints, ()
+    conf = 0.5 * min(keypoints.get(n).confidence for n in found)
+    out = tuple(Keypoint(k.name, (float(spot[0]), float(spot[1])), conf, True) if k.name == missing else k
+                for k in keypoints.keypoints)
+    return replace(keypoints, keypoints=out), (f"{missing} (completed)",)
+
+
 class RecallKeypoints(py_trees.behaviour.Behaviour):
     """After a fold step's Observe: fill undetected keypoints from the last step's set (``recall``)."""
 
@@ -111,6 +136,9 @@ class RecallKeypoints(py_trees.behaviour.Behaviour):
             if not any(r.phase != "fold" for r in since):
                 moved = [p for r in since for p in picked_pixels(r.params)]
                 merged, recalled = recall(fresh, memory.keypoints, self.bb.get(OBS_MASK_KEY), moved, self.config)
+        if self.config.enabled:
+            merged, completed = complete_towel_corner(merged, self.bb.get(OBS_MASK_KEY), self.config)
+            recalled = recalled + completed
         self.bb.set(OBS_KEYPOINTS_KEY, merged)
         self.bb.set(RECALLED_KEY, recalled)
         self.bb.set(RECALL_MEMORY_KEY, RecallMemory(merged, len(log)))

@@ -59,3 +59,16 @@ def test_without_recall_the_second_sleeve_fails_for_missing_keypoints():
     root = _run(world, TreeConfig(recall=KeypointRecallConfig(enabled=False)))
     assert root.status == Status.FAILURE
     assert "needs keypoints" in BB.get(FAILURE_REASON_KEY)
+
+
+def test_a_towel_missing_one_corner_gets_the_parallelogram_one_on_the_cloth():
+    from trees.recall import complete_towel_corner
+    uv = {"corner1": (12.0, 14.0), "corner2": (52.0, 14.0), "corner3": (52.0, 34.0)}
+    mask = np.zeros((64, 64), bool)
+    mask[14:34, 12:50] = True  # the cloth ends a pixel short of the parallelogram corner (12, 34)
+    done, names = complete_towel_corner(keypoint_set("towel", uv), mask, KeypointRecallConfig())
+    assert names == ("corner4 (completed)",)
+    assert np.linalg.norm(done.uv("corner4") - [12.0, 34.0]) <= 1.5
+    empty = np.zeros((64, 64), bool)
+    same, none = complete_towel_corner(keypoint_set("towel", uv), empty, KeypointRecallConfig())
+    assert none == () and same.get("corner4") is None
