@@ -55,9 +55,10 @@ class CrumpleConfig:
     """How one garment kind is crumpled: lift a random node ``lift_m`` (uniform range) up, lower it
     while circling at ``radius_m``. ``restart_from_flat``: a failed attempt (coverage or spread off
     target) starts again from a fresh flat draw instead of re-crumpling the pile. For the
-    self-colliding T-shirt, pulling a node out of a pile made it explode or sink > 1 cm into the
-    table (seeds 0, 1, 4 of 6 at generator v3) and left 8-cm-long strands; a lift of 0.5-0.65 m lets
-    the whole shirt hang before it is coiled down, so the first attempt usually lands <= 0.3."""
+    self-colliding T-shirt at generator v3 (seeds 0-6), re-crumpling pulled nodes out of piles:
+    one seed exploded, one sank 1.2 cm into the table, one left a strand 0.86 m out. A lift of
+    0.5-0.65 m lets the whole shirt hang before it is coiled down, so the first attempt usually
+    lands <= 0.3 (v4 over 50 seeds: 0 explosions, 1 seed sank 1.1 cm under a tall pile)."""
 
     lift_m: tuple[float, float] = (0.3, 0.45)
     radius_m: tuple[float, float] = (0.04, 0.09)
@@ -83,7 +84,7 @@ class StateConfig:
     crumple_towel: CrumpleConfig = CrumpleConfig()
     crumple_tshirt: CrumpleConfig = CrumpleConfig(lift_m=(0.5, 0.65), restart_from_flat=True)
     # Generate each state in a new spawned process: the only way found to make the self-colliding
-    # T-shirt's states bit-reproducible (see the module docstring). Costs ~2 s of start-up a state.
+    # T-shirt's states bit-reproducible (see the module docstring). Costs < 1 s of start-up a state.
     fresh_process: bool = True
 
     def __post_init__(self):
