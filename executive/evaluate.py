@@ -39,6 +39,7 @@ class TrialSpec:
     max_actions: int
     s1: float
     out_dir: Path
+    keypoint_weights: Path | None = None  # the learned keypoint detector (None: the geometric heuristic)
 
     @property
     def tree(self) -> str:
@@ -47,7 +48,8 @@ class TrialSpec:
     def argv(self) -> list[str]:
         return ["--tree", self.tree, "--fabric", self.fabric, "--init", self.init, "--seed", str(self.seed),
                 "--max-actions", str(self.max_actions), "--policy", self.policy, "--s1", str(self.s1),
-                "--out", str(self.out_dir)]
+                "--out", str(self.out_dir)] + (
+                    [] if self.keypoint_weights is None else ["--keypoint-weights", str(self.keypoint_weights)])
 
 
 def run_trial(spec: TrialSpec) -> dict:
@@ -206,6 +208,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--s1", type=float, default=0.65)
     p.add_argument("--after", type=int, default=5, help="also report coverage after this many actions")
     p.add_argument("--out", type=Path, default=None, help="default runs/eval-<fabric>-<init>-<task>/")
+    p.add_argument("--keypoint-weights", type=Path, default=None,
+                   help="learned keypoint detector weights for every trial (default: the geometric heuristic)")
     return p
 
 
@@ -230,8 +234,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
     out = a.out or Path("runs") / f"eval-{a.fabric}-{a.init}-{a.task}"
+    if a.keypoint_weights is not None and not a.keypoint_weights.is_file():
+        print(f"error: keypoint detector weights file {str(a.keypoint_weights)!r} does not exist", file=sys.stderr)
+        return EXIT_USAGE
     specs = [TrialSpec(a.fabric, a.init, pol, a.seed_base + i, a.task, a.max_actions, a.s1,
-                       out / "trials" / pol.replace("+", "_") / f"seed-{a.seed_base + i}")
+                       out / "trials" / pol.replace("+", "_") / f"seed-{a.seed_base + i}", a.keypoint_weights)
              for pol in policies for i in range(a.trials)]
     done = [d for d in (load_done(s) for s in specs) if d is not None]
     todo = [s for s in specs if load_done(s) is None]
@@ -259,6 +266,7 @@ def main(argv: list[str] | None = None) -> int:
     stats = aggregate(results, a.after)
     meta = {"fabric": a.fabric, "init": a.init, "task": a.task, "trials": a.trials, "max_actions": a.max_actions,
             "s1": a.s1, "seed_base": a.seed_base,
+            "keypoint_detector": "heuristic" if a.keypoint_weights is None else str(a.keypoint_weights),
             "command": "python -m executive.evaluate " + " ".join(argv if argv is not None else sys.argv[1:])}
     (out / "results.json").write_text(json.dumps({"meta": meta, "policies": stats,
                                                   "trials": [{k: v for k, v in r.items() if k != "action_log"}

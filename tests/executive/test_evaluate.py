@@ -46,7 +46,16 @@ def test_finished_trials_are_not_rerun(tmp_path):
 
 @pytest.mark.parametrize("argv,msg", [(["--policy", "multi,sock"], "unknown policy"),
                                       (["--fabric", "towel", "--init", "tucked_sleeve"], "tshirt"),
-                                      (["--trials", "0"], "--trials")])
+                                      (["--trials", "0"], "--trials"),
+                                      (["--keypoint-weights", "/nonexistent/unet.pt"], "does not exist")])
 def test_bad_options_are_one_line_errors(argv, msg, capsys):
     assert main(argv) == 2
     assert msg in capsys.readouterr().err
+
+
+def test_keypoint_weights_reach_every_trial_command(tmp_path):
+    w = tmp_path / "unet.pt"
+    spec = TrialSpec("towel", "mild", "multi", 3, "fold", 20, 0.65, tmp_path / "t", w)
+    argv = spec.argv()
+    assert argv[argv.index("--keypoint-weights") + 1] == str(w)
+    assert "--keypoint-weights" not in TrialSpec("towel", "mild", "multi", 3, "fold", 20, 0.65, tmp_path / "t").argv()
