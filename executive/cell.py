@@ -97,13 +97,20 @@ def build_sim_cell(request: CellRequest, perception: PerceptionKit) -> Cell:
     if request.park not in parks:
         raise ConfigError(f"unknown park pose {request.park!r}; known: {', '.join(parks)}")
     arms = DualArmConfig(home_q_rad=parks[request.park])
-    world = PybulletWorld(WorldConfig(garment=garment, gui=request.gui, arms=arms))
+    # The flat calibration runs in a world of its own: a cached state restored into a world that has
+    # already stepped its cloth does not stay put (crumpled T-shirt, seed 1000: the pile crept 10 cm
+    # in 3 s after a 1 s flat settle, 1.7 cm without one; the fling's first grasp closed on bare table).
+    calib = PybulletWorld(WorldConfig(garment=garment, arms=arms))
     try:
-        world.settle(1.0)
-        flat = world.capture("overhead")
+        calib.settle(1.0)
+        flat = calib.capture("overhead")
         flat_mask = perception.masker.mask(flat)
         coverage = CoverageEstimator.from_flat_mask(flat_mask)
-        d0, source = _flat_d0(flat, flat_mask, perception, world) if request.fabric == "tshirt" else ({}, "none")
+        d0, source = _flat_d0(flat, flat_mask, perception, calib) if request.fabric == "tshirt" else ({}, "none")
+    finally:
+        calib.close()
+    world = PybulletWorld(WorldConfig(garment=garment, gui=request.gui, arms=arms))
+    try:
         state = InitialStates().apply(world, request.init, request.seed)
         dual_arm = world.dual_arm
         ik = DlsIK(dual_arm)
