@@ -32,8 +32,9 @@ def test_fold_of_a_flat_towel_along_its_midline_mirrors_the_halves():
 
 def test_pick_drag_on_a_tucked_sleeve_pins_one_point_and_drags_the_other_outward():
     # The coverage comparison with pick & place (benchmark: drag ahead on 7 of 10 seeds, mean
-    # 0.692 vs 0.653, mean gain over the start ~0) is not asserted here: the self-colliding shirt
-    # is not bit-reproducible (sim.states), and single-seed outcomes flip between runs. This pins
+    # 0.692 vs 0.653, mean gain over the start ~0) is not asserted here: the states now reproduce
+    # bit for bit (each is generated in a fresh process), but a self-colliding run inside this test
+    # process depends on what the process simulated before, and single-seed outcomes flip. This pins
     # the mechanics in the real world: both grasps catch cloth, the drag runs to a target the drag
     # distance out along centre -> point, and the arms track it within 1 cm (that the holder's
     # joints stay fixed is checked in test_leaves_fake.py).
