@@ -78,6 +78,28 @@ DEFAULT_TSHIRT_D0_M = 0.383
 
 
 @dataclass(frozen=True)
+class RepeatGuardConfig:
+    """Grasp candidates like one of the last ``lookback`` executed actions of the same primitive that
+    raised coverage by less than ``min_gain`` go to the back of the list (``trees.grasps``): on a
+    towel folded in half the mask-extreme fling was drawn again and again (coverage stuck near 0.6
+    for 14 actions)."""
+
+    enabled: bool = True
+    lookback: int = 3
+    min_gain: float = 0.02
+    same_centre_px: float = 30.0
+    same_angle_rad: float = 0.26  # ~15 deg, line angles compared modulo pi
+
+    def __post_init__(self):
+        if not isinstance(self.lookback, int) or self.lookback < 1:
+            raise ConfigError(f"RepeatGuardConfig.lookback must be a positive integer, got {self.lookback!r}")
+        for n in ("same_centre_px", "same_angle_rad"):
+            v = getattr(self, n)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"RepeatGuardConfig.{n} must be positive, got {v!r}")
+
+
+@dataclass(frozen=True)
 class UnfoldConfig:
     policy: PrimitivePolicyConfig = field(default_factory=PrimitivePolicyConfig)
     max_actions: int = 20  # the paper's failure bound, for the whole episode (unfold + fold)
@@ -87,6 +109,7 @@ class UnfoldConfig:
     # (trees.validity): a mask-only policy proposes many the arms cannot execute.
     candidate_oversample: int = 4
     validity: ActionValidityConfig = field(default_factory=ActionValidityConfig)
+    repeat_guard: RepeatGuardConfig = field(default_factory=RepeatGuardConfig)
     # When the drawn primitive has no valid grasp (a pile too small for two grasps 0.17 m apart),
     # try these instead, in order. Only in the "multi" policy: the baselines stay single-primitive.
     primitive_fallbacks: dict[str, tuple[str, ...]] = field(

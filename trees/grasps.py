@@ -13,7 +13,7 @@ from perception.grasping.base import GraspAction, GraspPolicy
 from skills.params import LineGraspParams, PickPlaceParams
 from trees.episode import AttemptSpec
 from trees.validity import ActionValidity, ActionValidityConfig, filter_valid
-from trees.keys import (ATTEMPT_KEY, CANDIDATE_INDEX_KEY, CANDIDATES_KEY, FAILURE_REASON_KEY, FALLBACK_KEY, INVALID_KEY,
+from trees.keys import (ACTION_LOG_KEY, OBS_COVERAGE_KEY, ATTEMPT_KEY, CANDIDATE_INDEX_KEY, CANDIDATES_KEY, FAILURE_REASON_KEY, FALLBACK_KEY, INVALID_KEY,
                         OBS_FRAME_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY, PARAMS_KEYS, PRIMITIVE_KEY, REFUSED_KEY,
                         SKIPPED_KEY)
 
@@ -36,6 +36,31 @@ def to_skill_params(action: GraspAction):
     return PickPlaceParams(pick_px=center, place_px=place, wrist_rad=float(action.wrist_rad))
 
 
+def _same_grasp(params, other, cfg) -> bool:
+    """Whether two skill parameter sets grasp the cloth in (nearly) the same place."""
+    if isinstance(params, LineGraspParams) and isinstance(other, LineGraspParams):
+        d = math.dist(params.center_px, other.center_px)
+        a = abs((params.angle_rad - other.angle_rad + math.pi / 2) % math.pi - math.pi / 2)
+        return d < cfg.same_centre_px and a < cfg.same_angle_rad
+    if isinstance(params, PickPlaceParams) and isinstance(other, PickPlaceParams):
+        return math.dist(params.pick_px, other.pick_px) < cfg.same_centre_px
+    return False
+
+
+def unproductive_params(log, coverage_now: float | None, primitive: str, cfg) -> list:
+    """Parameters of those of the last ``cfg.lookback`` executed unfold actions that used
+    ``primitive`` and raised coverage by less than ``cfg.min_gain`` (each judged by the next
+    action's starting coverage, the latest by ``coverage_now``)."""
+    runs = [r for r in log if r.executed and r.phase == "unfold" and r.coverage_before is not None]
+    out = []
+    for i in range(max(0, len(runs) - cfg.lookback), len(runs)):
+        r = runs[i]
+        after = runs[i + 1].coverage_before if i + 1 < len(runs) else coverage_now
+        if r.primitive == primitive and after is not None and after - r.coverage_before < cfg.min_gain:
+            out.append(r.params)
+    return out
+
+
 def _params_or_none(action: GraspAction):
     try:
         return to_skill_params(action)
@@ -49,7 +74,7 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
 
     def __init__(self, name: str, policy: GraspPolicy, k: int, oversample: int = 1,
                  validity: ActionValidity | None = None, validity_config: ActionValidityConfig | None = None,
-                 fallbacks: dict[str, tuple[str, ...]] | None = None):
+                 fallbacks: dict[str, tuple[str, ...]] | None = None, repeat_guard=None):
         """``validity`` filters the proposals; when None and ``validity_config`` is given, it is
         built in ``setup`` from the ``dual_arm`` the skills get (no dual_arm: no filtering)."""
         super().__init__(name=name)
@@ -59,8 +84,10 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         self.validity = validity
         self.validity_config = validity_config
         self.fallbacks = fallbacks or {}
+        self.repeat_guard = repeat_guard  # trees.config.RepeatGuardConfig or None
         self.bb = self.attach_blackboard_client(name=name)
-        for key in (OBS_FRAME_KEY, OBS_MASK_KEY, OBS_KEYPOINTS_KEY, PRIMITIVE_KEY, REFUSED_KEY):
+        for key in (OBS_FRAME_KEY, OBS_MASK_KEY, OBS_KEYPOINTS_KEY, PRIMITIVE_KEY, REFUSED_KEY, ACTION_LOG_KEY,
+                    OBS_COVERAGE_KEY):
             self.bb.register_key(key, access=Access.READ)
         for key in (CANDIDATES_KEY, CANDIDATE_INDEX_KEY, FAILURE_REASON_KEY, SKIPPED_KEY, INVALID_KEY):
             self.bb.register_key(key, access=Access.WRITE)
@@ -107,8 +134,24 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         refused = {params for p, params in (self.bb.get(REFUSED_KEY) if self.bb.exists(REFUSED_KEY) else ())
                    if p == primitive}
         untried = [a for a in proposed if _params_or_none(a) not in refused]
+        untried = self._demote_repeats(untried, primitive)
         fresh, invalid = filter_valid(self.validity, frame, mask, untried, self.k)
         return fresh, len(proposed), len(proposed) - len(untried), invalid
+
+
+    def _demote_repeats(self, actions: list, primitive: str) -> list:
+        """Candidates like a recent unproductive action of this primitive move behind the others."""
+        cfg = self.repeat_guard
+        if cfg is None or not cfg.enabled or not self.bb.exists(ACTION_LOG_KEY):
+            return actions
+        coverage = self.bb.get(OBS_COVERAGE_KEY) if self.bb.exists(OBS_COVERAGE_KEY) else None
+        bad = unproductive_params(self.bb.get(ACTION_LOG_KEY), coverage, primitive, cfg)
+        if not bad:
+            return actions
+        def repeats(a):
+            params = _params_or_none(a)
+            return params is not None and any(_same_grasp(params, b, cfg) for b in bad)
+        return [a for a in actions if not repeats(a)] + [a for a in actions if repeats(a)]
 
 
 class FallbackCandidateLeft(py_trees.behaviour.Behaviour):
