@@ -22,8 +22,8 @@ import py_trees
 from py_trees.common import Access, Status
 
 from kinematics.camera import RGBDFrame
-from kinematics.pose import Pose
 from kinematics.errors import ConfigError, FabricFoldError, PerceptionError, TrajectoryRefused, UnreachablePose
+from skills.approach import raised
 from skills.backend import ARMS, RobotBackend
 from skills.errors import BackendFailure, InvalidSkillInput, SkillFailure, UnreachableGrasp
 from skills.motion import MotionPlanner
@@ -207,10 +207,7 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
 
     def _recovery_phases(self, q_now: np.ndarray) -> list:
         motion, da = self.motion, self.motion.dual_arm
-        up = {}
-        for arm in ARMS:
-            tool = da.fk(arm, q_now[da.arm_slice(arm)])
-            up[arm] = Pose(tool.position_m + np.array([0.0, 0.0, self.recovery_lift_m]), tool.rotation)
+        up = {arm: raised(da.fk(arm, q_now[da.arm_slice(arm)]), self.recovery_lift_m) for arm in ARMS}
         try:
             (q_up,) = motion.chain(q_now, [up])
             goals = [q_up, self._q_start_rad]

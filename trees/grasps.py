@@ -13,8 +13,8 @@ from perception.grasping.base import GraspAction, GraspPolicy
 from skills.params import LineGraspParams, PickPlaceParams
 from trees.episode import AttemptSpec
 from trees.validity import ActionValidity, ActionValidityConfig, filter_valid
-from trees.keys import (ACTION_LOG_KEY, OBS_COVERAGE_KEY, ATTEMPT_KEY, CANDIDATE_INDEX_KEY, CANDIDATES_KEY, FAILURE_REASON_KEY, FALLBACK_KEY, INVALID_KEY,
-                        OBS_FRAME_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY, PARAMS_KEYS, PRIMITIVE_KEY, REFUSED_KEY,
+from trees.keys import (ACTION_LOG_KEY, ATTEMPT_KEY, CANDIDATE_INDEX_KEY, CANDIDATES_KEY, FAILURE_REASON_KEY,
+                        FALLBACK_KEY, INVALID_KEY, OBS_COVERAGE_KEY, OBS_FRAME_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY, PARAMS_KEYS, PRIMITIVE_KEY, REFUSED_KEY,
                         SKIPPED_KEY)
 
 
@@ -138,7 +138,6 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         fresh, invalid = filter_valid(self.validity, frame, mask, untried, self.k)
         return fresh, len(proposed), len(proposed) - len(untried), invalid
 
-
     def _demote_repeats(self, actions: list, primitive: str) -> list:
         """Candidates like a recent unproductive action of this primitive move behind the others."""
         cfg = self.repeat_guard
@@ -148,6 +147,7 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         bad = unproductive_params(self.bb.get(ACTION_LOG_KEY), coverage, primitive, cfg)
         if not bad:
             return actions
+
         def repeats(a):
             params = _params_or_none(a)
             return params is not None and any(_same_grasp(params, b, cfg) for b in bad)

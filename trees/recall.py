@@ -18,6 +18,7 @@ import py_trees
 from py_trees.common import Access, Status
 
 from perception.keypoints.base import Keypoint, KeypointSet
+from perception.keypoints.ordering import missing_towel_corner
 from skills.params import FoldParams, PickPlaceParams
 from trees.config import KeypointRecallConfig
 from trees.keys import ACTION_LOG_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY
@@ -92,19 +93,14 @@ def complete_towel_corner(keypoints: KeypointSet, mask: np.ndarray, config: Keyp
     parallelogram's, moved onto the nearest cloth within ``snap_radius_px`` (none there: left out).
     Half-folded towels are not what the detectors saw in training; on the mild towel, seed 1, the
     second fold stopped for want of one corner the other three placed."""
-    if keypoints.fabric != "towel":
+    lost = missing_towel_corner(keypoints)
+    if lost is None:
         return keypoints, ()
-    names = [f"corner{i}" for i in range(1, 5)]
-    found = {n: keypoints.uv(n) for n in names if keypoints.uv(n) is not None}
-    if len(found) != 3:
-        return keypoints, ()
-    missing = next(n for n in names if n not in found)
-    i = names.index(missing)
-    guess = found[names[(i + 1) % 4]] + found[names[(i + 3) % 4]] - found[names[(i + 2) % 4]]
+    missing, guess = lost
     spot = _cloth_near(mask, guess, config.snap_radius_px)
     if spot is None:
         return keypoints, ()
-    conf = 0.5 * min(keypoints.get(n).confidence for n in found)
+    conf = 0.5 * min(k.confidence for k in keypoints.keypoints if k.visible)
     out = tuple(Keypoint(k.name, (float(spot[0]), float(spot[1])), conf, True) if k.name == missing else k
                 for k in keypoints.keypoints)
     return replace(keypoints, keypoints=out), (f"{missing} (completed)",)

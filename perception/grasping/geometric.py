@@ -29,6 +29,7 @@ from kinematics.camera import RGBDFrame
 from kinematics.errors import ConfigError, PerceptionError
 from perception.grasping.base import PRIMITIVES, GraspAction
 from perception.keypoints.base import KeypointSet
+from perception.keypoints.ordering import missing_towel_corner
 from perception.mask import check_mask
 
 Reachability = Union[np.ndarray, Callable[[np.ndarray], np.ndarray], None]
@@ -276,17 +277,10 @@ class GeometricGraspPolicy:
         """A towel whose corners were found but one: pull the cloth at the fold out to where that
         corner belongs. Without it a mild towel with one corner folded under kept failing the gate
         while the outward pulls moved the other corners (dry-run, mild seed 1: 0.96 -> 0.65 in 5)."""
-        if kps is None or kps.fabric != "towel":
+        lost = None if kps is None else missing_towel_corner(kps)
+        if lost is None:
             return []
-        names = [f"corner{i}" for i in range(1, 5)]
-        found = {n: kps.uv(n) for n in names if kps.uv(n) is not None}
-        if len(found) != 3:
-            return []
-        missing = next(n for n in names if n not in found)
-        i = names.index(missing)
-        opposite = names[(i + 2) % 4]
-        neighbours = [names[(i + 1) % 4], names[(i + 3) % 4]]
-        target = found[neighbours[0]] + found[neighbours[1]] - found[opposite]
+        _, target = lost
         pick = self._nearest_cloth(geo, target)
         d = target - pick
         dist = float(np.linalg.norm(d))

@@ -18,7 +18,16 @@ import torch
 from perception.keypoints.ordering import order_towel_corner_indices
 
 
-def _decode_one(prob: np.ndarray, window: int) -> tuple[np.ndarray, float]:
+def heatmap_probabilities(logits) -> np.ndarray:
+    """(K, S, S) logits -> (K, S, S) per-keypoint softmax over the pixels."""
+    t = torch.as_tensor(logits, dtype=torch.float32)
+    K, H, W = t.shape
+    return torch.softmax(t.reshape(K, -1), dim=1).reshape(K, H, W).numpy()
+
+
+def decode_peak(prob: np.ndarray, window: int = 2) -> tuple[np.ndarray, float]:
+    """One (S, S) probability map -> (sub-pixel (u, v), peak mass): the argmax refined by the
+    probability-weighted mean over its (2*window+1)^2 neighbourhood, whose probability is the mass."""
     H, W = prob.shape
     py, px = np.unravel_index(int(np.argmax(prob)), prob.shape)
     y0, y1, x0, x1 = max(py - window, 0), min(py + window + 1, H), max(px - window, 0), min(px + window + 1, W)
@@ -30,17 +39,19 @@ def _decode_one(prob: np.ndarray, window: int) -> tuple[np.ndarray, float]:
     return np.array([(patch * xs).sum() / s, (patch * ys).sum() / s]), s
 
 
+def decode_peaks(prob: np.ndarray, window: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """(K, S, S) probability maps -> ((K, 2) uv, (K,) peak mass), ``decode_peak`` per map."""
+    decoded = [decode_peak(m, window) for m in prob]
+    return np.array([d[0] for d in decoded]).reshape(-1, 2), np.array([d[1] for d in decoded])
+
+
 def decode_distinct(logits, channels, min_separation_px: float = 3.0, window: int = 2
                     ) -> tuple[np.ndarray, np.ndarray]:
-    """(K, S, S) logits -> ((K, 2) heatmap-pixel uv, (K,) peak mass), like ``decode_heatmaps``,
-    but among ``channels`` no two keypoints closer than ``min_separation_px``: the weaker of a
+    """(K, S, S) logits -> ((K, 2) heatmap-pixel uv, (K,) peak mass) as ``decode_peaks``, but among ``channels`` no two keypoints closer than ``min_separation_px``: the weaker of a
     clashing pair is re-decoded with the stronger one's neighbourhood blanked out."""
-    t = torch.as_tensor(logits, dtype=torch.float32)
-    K, H, W = t.shape
-    prob = torch.softmax(t.reshape(K, -1), dim=1).reshape(K, H, W).numpy().copy()
-    uv, mass = np.zeros((K, 2)), np.zeros(K)
-    for k in range(K):
-        uv[k], mass[k] = _decode_one(prob[k], window)
+    prob = heatmap_probabilities(logits).copy()
+    _, H, W = prob.shape
+    uv, mass = decode_peaks(prob, window)
     ch = [int(c) for c in channels]
     ys, xs = np.mgrid[0:H, 0:W]
     for _ in range(len(ch) * len(ch)):  # each re-decode removes one clash; bounded
@@ -57,7 +68,7 @@ def decode_distinct(logits, channels, min_separation_px: float = 3.0, window: in
         keep, redo = clash
         blank = (xs - uv[keep][0]) ** 2 + (ys - uv[keep][1]) ** 2 <= (min_separation_px + window) ** 2
         prob[redo][blank] = 0.0
-        uv[redo], mass[redo] = _decode_one(prob[redo], window)
+        uv[redo], mass[redo] = decode_peak(prob[redo], window)
     return uv, mass
 
 

@@ -10,6 +10,9 @@ from __future__ import annotations
 import numpy as np
 
 from kinematics.errors import PerceptionError
+from perception.keypoints.base import KeypointSet
+
+TOWEL_CORNERS = ("corner1", "corner2", "corner3", "corner4")  # clockwise, so neighbours are +-1
 
 
 def order_towel_corners(corners_uv) -> np.ndarray:
@@ -28,3 +31,16 @@ def order_towel_corner_indices(corners_uv) -> np.ndarray:
     cw = np.argsort(ang)
     first = int(np.argmin(pts[cw].sum(axis=1)))
     return np.roll(cw, -first)
+
+
+def missing_towel_corner(keypoints: KeypointSet) -> tuple[str, np.ndarray] | None:
+    """With exactly three towel corners detected: the missing one's name and where the
+    parallelogram of the other three puts it (a towel, folded or not, stays a rectangle)."""
+    if keypoints.fabric != "towel":
+        return None
+    found = {n: keypoints.uv(n) for n in TOWEL_CORNERS if keypoints.uv(n) is not None}
+    if len(found) != 3:
+        return None
+    i = next(k for k, n in enumerate(TOWEL_CORNERS) if n not in found)
+    nb1, nb2, opposite = (TOWEL_CORNERS[(i + d) % 4] for d in (1, 3, 2))
+    return TOWEL_CORNERS[i], found[nb1] + found[nb2] - found[opposite]

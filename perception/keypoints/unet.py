@@ -19,7 +19,7 @@ import torch.nn.functional as F
 
 from kinematics.camera import RGBDFrame
 from kinematics.errors import ConfigError, MissingWeights, PerceptionError
-from perception.keypoints.assign import canonical_towel_order, decode_distinct
+from perception.keypoints.assign import canonical_towel_order, decode_distinct, decode_peaks, heatmap_probabilities
 from perception.keypoints.base import KEYPOINT_NAMES, Keypoint, KeypointSet
 from perception.keypoints.crop import crop_for_mask, crop_input
 from perception.mask import check_mask
@@ -103,22 +103,7 @@ def decode_heatmaps(logits: torch.Tensor | np.ndarray, window: int = 2) -> tuple
     t = torch.as_tensor(logits, dtype=torch.float32)
     if t.ndim != 3:
         raise PerceptionError(f"heatmap logits must be (K, H, W), got {tuple(t.shape)}")
-    K, H, W = t.shape
-    prob = torch.softmax(t.reshape(K, -1), dim=1).reshape(K, H, W)
-    idx = prob.reshape(K, -1).argmax(dim=1)
-    py, px = (idx // W).numpy(), (idx % W).numpy()
-    p = prob.numpy()
-    uv = np.zeros((K, 2))
-    mass = np.zeros(K)
-    for k in range(K):
-        y0, y1 = max(py[k] - window, 0), min(py[k] + window + 1, H)
-        x0, x1 = max(px[k] - window, 0), min(px[k] + window + 1, W)
-        patch = p[k, y0:y1, x0:x1]
-        s = patch.sum()
-        ys, xs = np.mgrid[y0:y1, x0:x1]
-        uv[k] = [(patch * xs).sum() / s, (patch * ys).sum() / s]
-        mass[k] = s
-    return uv, mass
+    return decode_peaks(heatmap_probabilities(t), window)
 
 
 # The peak mass of a perfect prediction (the sigma = 2 px training target) in the 5 x 5 window.
