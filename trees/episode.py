@@ -20,6 +20,8 @@ from typing import Any
 import py_trees
 from py_trees.common import Access, Status
 
+from skills.errors import BackendFailure
+
 from trees.keys import (ACTION_LOG_KEY, ACTIONS_KEY, ATTEMPT_KEY, CANDIDATE_INDEX_KEY, CANDIDATES_KEY,
                         FAILURE_REASON_KEY, FAILURES_IN_ROW_KEY, FALLBACK_KEY, REFUSED_KEY,
                         FOLDED_KEY, OBS_COUNT_KEY, OBS_COVERAGE_KEY, SKILL_RESULT_KEY)
@@ -80,7 +82,7 @@ class InitEpisode(py_trees.behaviour.Behaviour):
 
 class BudgetGuard(py_trees.behaviour.Behaviour):
     """FAILURE (and the episode's reason) once the action budget is spent or too many attempts
-    failed in a row; SUCCESS otherwise."""
+    failed in a row, or at once after a backend failure; SUCCESS otherwise."""
 
     def __init__(self, name: str, max_actions: int, max_failures_in_row: int):
         super().__init__(name=name)
@@ -94,8 +96,12 @@ class BudgetGuard(py_trees.behaviour.Behaviour):
     def update(self) -> Status:
         actions = _get(self.bb, ACTIONS_KEY, 0)
         in_row = _get(self.bb, FAILURES_IN_ROW_KEY, 0)
-        if in_row >= self.max_failures_in_row:
-            last = _get(self.bb, FAILURE_REASON_KEY, "")
+        last = _get(self.bb, FAILURE_REASON_KEY, "") if in_row else ""
+        if in_row and last.startswith(BackendFailure.category + ":"):
+            # A broken robot or simulator is not retried (dry-run: two more flings were "attempted"
+            # on a T-shirt that had already fallen through the table).
+            reason = f"the backend failed; the episode stops (last: {last})"
+        elif in_row >= self.max_failures_in_row:
             reason = f"{in_row} failed attempts in a row (last: {last})"
         elif actions >= self.max_actions:
             cov = _get(self.bb, OBS_COVERAGE_KEY, None)

@@ -174,6 +174,16 @@ def test_three_failures_in_a_row_end_the_episode():
     assert reason.startswith("3 failed attempts in a row") and "no cloth grasped: c" in reason
 
 
+def test_a_backend_failure_ends_the_episode_at_once():
+    world = FakeWorld(coverage=0.3)
+    world.script("fling", "backend: ClothUnstable: nodes below the table", True, True)
+    root = build(world)
+    run_tree(root, world)
+    assert root.status == Status.FAILURE
+    assert len(world.calls) == 1
+    assert BB.get(FAILURE_REASON_KEY).startswith("the backend failed; the episode stops (last: backend: ClothUnstable")
+
+
 def test_a_success_resets_the_failure_count():
     world = FakeWorld(coverage=0.3)
     world.script("fling", "unreachable: a", "unreachable: b", True, "unreachable: c", "unreachable: d")
