@@ -223,8 +223,12 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
                 return not self._recovery.finished
             return self._recovery.tick()
         except FabricFoldError as e:
+            # The way back broke the backend (a simulator explosion): that, not the missed grasp,
+            # is what the tree must act on.
             self._abort_motion()
-            self._failure += f"; return to start failed ({type(e).__name__}: {e})"
+            self._failure = BackendFailure(f"{type(e).__name__}: {e} (returning to the start after: "
+                                           f"{self._failure})").reason
+            self._backend_failed = True
             self._recovery = None
             return False
 

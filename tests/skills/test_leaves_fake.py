@@ -220,3 +220,22 @@ def test_a_backend_failure_mid_motion_is_reported_as_such_and_motion_stopped(dua
     assert run(leaf) == Status.FAILURE
     assert result().reason == "backend: Exploded: cloth exploded"
     assert ("stop", None) in be.log and ("open", "left") in be.log
+
+
+def test_a_backend_failure_on_the_way_back_is_reported_as_a_backend_failure(dual_arm, ik):
+    from kinematics.errors import FabricFoldError
+
+    class Exploded(FabricFoldError):
+        pass
+
+    class BreaksOnTheWayBack(FakeBackend):
+        def step(self):
+            if any(e == ("stop", None) for e in self.log):  # the missed grasp stopped the arms
+                raise Exploded("cloth exploded")
+            return super().step()
+    be = BreaksOnTheWayBack(dual_arm, catch={"left": True, "right": False})
+    leaf, be = make(Fling("fling", "/params/fling"), dual_arm, ik, backend=be)
+    put("/params/fling", corners_params())
+    assert run(leaf) == Status.FAILURE
+    reason = result().reason
+    assert reason.startswith("backend: Exploded: cloth exploded") and "no cloth grasped: right arm" in reason
