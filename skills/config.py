@@ -126,7 +126,14 @@ class FoldConfig:
 
     grasp: GraspMotionConfig = field(default_factory=GraspMotionConfig)
     place_height_m: float = 0.02
-    arc_radius_fraction: float = 0.75  # of half the pick -> place distance (0.6-1.0 measured: the crease creeps toward the places as it grows)
+    # Arc height, as a fraction of half the pick -> place distance (0.6-1.0 measured: the crease
+    # creeps toward the places as it grows).
+    arc_radius_fraction: float = 0.75
+    # How far across the arc reaches, same unit; None: as far as it rises (a circle), except that a
+    # circle whose last via point passes within low_arc_m of the place height reaches the place
+    # (skills.fold.fold_arc_m: a flat last leg drags the cloth it has laid down).
+    arc_span_fraction: float | None = None
+    low_arc_m: float = 0.03
     arc_angles_deg: tuple[float, ...] = (30.0, 90.0, 150.0)  # via points on the half circle
     # Release this much short of each place point, toward its pick: the crease creeps toward the
     # places as the edge comes down (towel midline fold, 10 seeds: mean mirror error 2.9 cm at 0,
@@ -135,7 +142,11 @@ class FoldConfig:
     place_short_m: float = 0.015
 
     def __post_init__(self):
-        _require_positive(self, "place_height_m", "arc_radius_fraction")
+        _require_positive(self, "place_height_m", "arc_radius_fraction", "low_arc_m")
+        if self.arc_span_fraction is not None and not (np.isfinite(self.arc_span_fraction)
+                                                       and 0 < self.arc_span_fraction <= 1.0):
+            raise ConfigError(f"FoldConfig.arc_span_fraction must be in (0, 1] (1: the arc ends over the place), "
+                              f"got {self.arc_span_fraction}")
         if not (np.isfinite(self.place_short_m) and self.place_short_m >= 0):
             raise ConfigError(f"FoldConfig.place_short_m must be >= 0, got {self.place_short_m}")
         if not all(0 < a < 180 for a in self.arc_angles_deg) or list(self.arc_angles_deg) != sorted(self.arc_angles_deg):

@@ -24,6 +24,38 @@ class FoldPlan:
     place_m: dict  # arm -> (3,)
 
 
+def fold_arc_m(pick_m: np.ndarray, place_m: np.ndarray, cfg: FoldConfig = FoldConfig()) -> list[np.ndarray]:
+    """Via points (3,) of the held edge at ``cfg.arc_angles_deg``: half an ellipse over the fold line
+    (centred between pick and place) rising ``arc_radius_fraction`` of half the pick -> place
+    distance and reaching ``arc_span_fraction`` of it across (None: as far as it rises, a circle).
+    A circle whose last via point would pass within ``low_arc_m`` of the place height spans all the
+    way to the place instead, so that its last leg comes down onto the place.
+
+    The height keeps the carried half slack: a path farther from the crease than the half's own
+    length drags the crease, and the half that should stay, along with it. On a short fold the
+    circle's last via point sits barely above the place, and its flat last leg dragged the slack
+    cloth it had laid down, and the layers under it, toward the places (flat towel, seed 0,
+    second fold, 9 cm halves: last via point 1.4 cm above the place; the bottom layers slid
+    2.3 cm with the circle, 1.8 cm spanning to the place). The first fold's 18 cm halves pass
+    4.8 cm above it and keep the circle: spanning to the place there crept its crease (mirror
+    error 1.4 -> 2.6 cm, ``benchmarks.skills`` midline fold).
+    """
+    p0, p1 = np.asarray(pick_m, dtype=float), np.asarray(place_m, dtype=float)
+    centre, half = 0.5 * (p0 + p1), 0.5 * (p1 - p0)
+    rise = cfg.arc_radius_fraction * float(np.linalg.norm(half[:2]))
+    angles = np.deg2rad(cfg.arc_angles_deg)
+    span = cfg.arc_span_fraction
+    if span is None:
+        low = rise * np.sin(angles[-1]) < cfg.place_height_m + cfg.low_arc_m
+        span = 1.0 if low else cfg.arc_radius_fraction
+    out = []
+    for angle in angles:
+        pos = centre - np.cos(angle) * span * half
+        pos[2] = max(rise * np.sin(angle), cfg.place_height_m)
+        out.append(pos)
+    return out
+
+
 def plan_fold(motion: MotionPlanner, inputs: SkillInputs, cfg: FoldConfig = FoldConfig()) -> FoldPlan:
     params: FoldParams = inputs.params
     if len(params.picks_px) != 2 or len(params.places_px) != 2:
@@ -47,17 +79,8 @@ def plan_fold(motion: MotionPlanner, inputs: SkillInputs, cfg: FoldConfig = Fold
         place[arm] = Pose(places[i] + shift, rot[arm])
     got = approach_and_grasp(motion, inputs.q_start_rad, pick, cfg.grasp)
 
-    # The held edge travels a half circle about the fold line (centred between pick and place) so
-    # the folded half turns over without being pulled: a path farther from the crease than the
-    # half's own length drags the crease, and the half that should stay, along with it.
-    def on_arc(arm, angle_rad):
-        p0, p1 = pick[arm].position_m, place[arm].position_m
-        centre, half = 0.5 * (p0 + p1), 0.5 * (p1 - p0)
-        r = cfg.arc_radius_fraction
-        pos = centre - np.cos(angle_rad) * r * half
-        pos[2] = max(r * np.linalg.norm(half[:2]) * np.sin(angle_rad), cfg.place_height_m)
-        return Pose(pos, rot[arm])
-    steps = [{a: on_arc(a, ang) for a in ARMS} for ang in np.deg2rad(cfg.arc_angles_deg)] + [dict(place)]
+    arcs = {a: fold_arc_m(pick[a].position_m, place[a].position_m, cfg) for a in ARMS}
+    steps = [{a: Pose(arcs[a][k], rot[a]) for a in ARMS} for k in range(len(cfg.arc_angles_deg))] + [dict(place)]
     q_arc = motion.chain(got.q_end_rad, steps)
     done = release_and_retreat(motion, q_arc[-1], ARMS, inputs.q_start_rad, cfg.grasp)
     phases = got.phases + [
