@@ -47,6 +47,11 @@ class FlingConfig:
 
     grasp: GraspMotionConfig = field(default_factory=GraspMotionConfig)
     pickup_height_m: float = 0.15  # straight up from the grasps before moving to the fling line
+    # Grasps closer than close_grasp_gap_m that upright grippers cannot take (clearance refused or
+    # out of reach) are tried again with the wrists tilted apart by each of these (rad) in turn.
+    # Crumpled T-shirt seeds 0-9 (shoulders 5-21 cm apart): 3 plans at 0, 7 with these.
+    close_grasp_gap_m: float = 0.25
+    close_grasp_tilts_rad: tuple[float, ...] = (0.3, 0.6, 0.9)
     lift_height_m: float = 0.45  # stretch height: the cloth should hang mostly free of the table
     min_width_m: float = 0.30  # tilted inward, closer grippers collide (clearance check)
     max_width_m: float = 0.70
@@ -56,6 +61,7 @@ class FlingConfig:
     # at 1.5 cm and at 1 cm).
     taut_sag_m: float = 0.015
     sag_settled_m: float = 0.01  # ... or the sag changed less than this over one step
+    past_taut_m: float = 0.0  # once taut, widen this much more in one move (capped at max_width_m)
     fling_height_m: float = 0.62
     tilt_above_m: float = 0.40
     fling_tilt_rad: float = 0.6  # inward lean of the tool for the high part of the fling
@@ -78,7 +84,11 @@ class FlingConfig:
     def __post_init__(self):
         _require_positive(self, "pickup_height_m", "lift_height_m", "min_width_m", "max_width_m", "stretch_step_m",
                           "taut_sag_m", "sag_settled_m", "fling_height_m", "swing_forward_m",
-                          "swing_back_m", "release_height_m")
+                          "swing_back_m", "release_height_m", "close_grasp_gap_m")
+        if not all(np.isfinite(t) and 0 < t < np.pi / 2 for t in self.close_grasp_tilts_rad):
+            raise ConfigError(f"FlingConfig.close_grasp_tilts_rad must lie in (0, pi/2), got {self.close_grasp_tilts_rad}")
+        if not (np.isfinite(self.past_taut_m) and self.past_taut_m >= 0):
+            raise ConfigError(f"FlingConfig.past_taut_m must be >= 0, got {self.past_taut_m}")
         if self.min_width_m >= self.max_width_m:
             raise ConfigError(f"FlingConfig.min_width_m {self.min_width_m} must be below max_width_m {self.max_width_m}")
         if abs(self.forward_y_sign) != 1.0:

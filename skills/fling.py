@@ -12,10 +12,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from kinematics.errors import TrajectoryRefused, UnreachablePose
 from kinematics.pose import Pose
 from skills.approach import approach_and_grasp, move, release_and_retreat
 from skills.base import SkillInputs, SkillLeaf
 from skills.config import FlingConfig
+from skills.errors import ClearanceRefused
 from skills.geometry import resolve_line_grasp
 from skills.motion import MotionPlanner
 from skills.params import LineGraspParams
@@ -40,6 +42,9 @@ def _tilt_for(z_m: float, cfg: FlingConfig) -> float:
 
 @dataclass
 class StretchLog:
+    """Widths and the front camera's sag at each; with ``past_taut_m`` the last width (the pull
+    past taut) has no sag of its own."""
+
     widths_m: list[float] = field(default_factory=list)
     sags_m: list[float] = field(default_factory=list)
     stop_reason: str = ""
@@ -117,21 +122,33 @@ class StretchUntilTaut:
         return ""
 
     def _step(self, backend) -> bool:
-        """Measure; if not taut start the next widening. True when the stretch is over."""
+        """Measure; if not taut start the next widening (once taut, the one pull past taut). True
+        when the stretch is over."""
+        if self.log.stop_reason:  # the pull past taut has been made
+            return True
         sag = self._measure(backend).sag_m
         self.log.widths_m.append(self.width_m)
         self.log.sags_m.append(sag)
         reason = self._taut(sag)
         if reason:
             self.log.stop_reason = reason
-            return True
+            past = min(self.width_m + self.cfg.past_taut_m, self.cfg.max_width_m)
+            if past <= self.width_m + 1e-9:
+                return True
+            self.width_m = past
+            self.log.widths_m.append(past)
+            self._widen(backend)
+            return False
         self.width_m = min(self.width_m + self.cfg.stretch_step_m, self.cfg.max_width_m)
+        self._widen(backend)
+        return False
+
+    def _widen(self, backend) -> None:
         q = backend.joint_positions_rad()
         targets = _line_targets(self.motion, self.width_m, self.y_m, self.z_m, _tilt_for(self.z_m, self.cfg),
                                 self.cfg.center_x_m)
         q_goal = self.motion.solve(targets, q)
         backend.execute(self.motion.trajectory(q, [q_goal]))
-        return False
 
     def start(self, backend):
         self._moving = not self._step(backend)
@@ -154,19 +171,13 @@ class FlingPlan:
     start_width_m: float
 
 
-def plan_fling(motion: MotionPlanner, inputs: SkillInputs, cfg: FlingConfig = FlingConfig(),
-               log: StretchLog | None = None) -> FlingPlan:
-    """The whole fling as phases. Raises ``UnreachablePose`` / ``TrajectoryRefused`` /
-    ``PerceptionError`` before anything moves."""
-    params: LineGraspParams = inputs.params
+def _pickup(motion: MotionPlanner, inputs: SkillInputs, grasp: dict, width0: float, phi_rad: float,
+            cfg: FlingConfig) -> tuple[list, np.ndarray]:
+    """Approach, grasp, lift and move to the fling line with the wrists at ``phi_rad``; returns the
+    phases and the joints they end at. Raises if any part is unreachable or refused."""
     da = motion.dual_arm
-    bases = {arm: da.base_pose(arm).position_m for arm in _ARMS}
-    grasp = resolve_line_grasp(inputs.frame, params, inputs.mask, bases, cfg.grasp.geometry)
-    poses = {arm: Pose(pt, da.grasp_rotation(arm, params.wrist_rad)) for arm, (_, pt) in grasp.items()}
+    poses = {arm: Pose(pt, da.grasp_rotation(arm, phi_rad)) for arm, (_, pt) in grasp.items()}
     got = approach_and_grasp(motion, inputs.q_start_rad, poses, cfg.grasp)
-
-    gap = float(np.linalg.norm(grasp["left"][1][:2] - grasp["right"][1][:2]))
-    width0 = float(np.clip(gap, cfg.min_width_m, cfg.max_width_m))
     # Up off the table first (a tall straight-down lift near the centre is out of reach), then
     # over to the fling line at the stretch height.
     lifted = {arm: Pose(p.position_m + [0, 0, cfg.pickup_height_m], p.rotation) for arm, p in poses.items()}
@@ -177,19 +188,50 @@ def plan_fling(motion: MotionPlanner, inputs: SkillInputs, cfg: FlingConfig = Fl
     # before any motion; its trajectories, clearance-checked, are planned from the real stretched
     # pose after the stretch (checking them twice would double the planning time).
     _swing_waypoints(motion, q_stretch, width0, cfg)
+    phases = got.phases + [
+        move(motion, got.q_end_rad, [q_lift], "lift"),
+        CheckHolding(_ARMS),
+        move(motion, q_lift, [q_stretch], "to fling line"),
+    ]
+    return phases, q_stretch
+
+
+def plan_fling(motion: MotionPlanner, inputs: SkillInputs, cfg: FlingConfig = FlingConfig(),
+               log: StretchLog | None = None) -> FlingPlan:
+    """The whole fling as phases. Raises ``UnreachablePose`` / ``TrajectoryRefused`` /
+    ``PerceptionError`` before anything moves.
+
+    Grasps too close together for two upright grippers (a crumpled T-shirt's shoulders, 5-12 cm
+    apart) are tried again with the wrists tilted apart by each of ``close_grasp_tilts_rad``: the
+    fingertips point toward each other and the gripper bodies lean away (this also extends the
+    reach a little). If no tilt works, the error at the requested wrist angle is raised.
+    """
+    params: LineGraspParams = inputs.params
+    da = motion.dual_arm
+    bases = {arm: da.base_pose(arm).position_m for arm in _ARMS}
+    grasp = resolve_line_grasp(inputs.frame, params, inputs.mask, bases, cfg.grasp.geometry)
+    gap = float(np.linalg.norm(grasp["left"][1][:2] - grasp["right"][1][:2]))
+    width0 = float(np.clip(gap, cfg.min_width_m, cfg.max_width_m))
+    first_error = None
+    # Only close grasps: tilting a tool near its own base toward the other arm folds the wrist
+    # back over the base, a self-collision the clearance check does not model.
+    tilts = cfg.close_grasp_tilts_rad if gap < cfg.close_grasp_gap_m else ()
+    for tilt in (0.0, *tilts):
+        try:
+            # Negative phi turns each tool axis toward its own base's +x, i.e. toward the other arm.
+            pickup, _ = _pickup(motion, inputs, grasp, width0, params.wrist_rad - tilt, cfg)
+            break
+        except (UnreachablePose, TrajectoryRefused, ClearanceRefused) as e:
+            first_error = first_error or e
+    else:
+        raise first_error
 
     stretch = StretchUntilTaut(motion, cfg, width0, cfg.start_y_m, cfg.lift_height_m, log=log)
 
     def swing_from_here(backend):
         return plan_swing(motion, backend.joint_positions_rad(), stretch.width_m, inputs.q_start_rad, cfg)
 
-    phases = got.phases + [
-        move(motion, got.q_end_rad, [q_lift], "lift"),
-        CheckHolding(_ARMS),
-        move(motion, q_lift, [q_stretch], "to fling line"),
-        stretch,
-        Replan(swing_from_here, label="plan swing"),
-    ]
+    phases = pickup + [stretch, Replan(swing_from_here, label="plan swing")]
     return FlingPlan(phases, {a: tuple(g[0]) for a, g in grasp.items()},
                      {a: g[1] for a, g in grasp.items()}, width0)
 

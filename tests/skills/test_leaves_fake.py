@@ -82,6 +82,19 @@ def test_fling_front_camera_is_read_during_stretch(dual_arm, ik):
     assert sum(1 for e in be.log if e == ("capture", "front")) == len(leaf.stretch_log.sags_m) >= 2
 
 
+def test_fling_pulls_past_taut_once_without_measuring_again(dual_arm, ik):
+    cfg = FlingConfig(past_taut_m=0.04)
+    leaf, be = make(Fling("fling", "/params/fling", cfg), dual_arm, ik, backend=FakeBackend(dual_arm, rope_length_m=0.6))
+    put("/params/fling", corners_params())
+    assert run(leaf) == Status.SUCCESS
+    log = leaf.stretch_log
+    assert log.stop_reason.startswith(("taut", "sag settled")), log
+    # the last width is the extra pull, made after the last front-camera measurement
+    assert len(log.widths_m) == len(log.sags_m) + 1
+    assert log.widths_m[-1] == pytest.approx(log.widths_m[-2] + 0.04)
+    assert sum(1 for e in be.log if e == ("capture", "front")) == len(log.sags_m)
+
+
 def test_unreachable_pixel_fails_with_reason_and_commands_no_motion(dual_arm, ik):
     leaf, be = make(Fling("fling", "/params/fling"), dual_arm, ik)
     # right image edge at the middle row lies 2 cm from the right base: inside its reach hole
