@@ -31,9 +31,18 @@ from sim.pinch import pinched_nodes
 
 
 def default_cloth_params(spec: GarmentSpec) -> ClothParams:
-    """T-shirts get self-collision (sleeves tuck under the body); towels do not need it."""
+    """T-shirts get self-collision (sleeves tuck under the body); towels do not need it.
+
+    The T-shirt's self-contact is softened (margin 0.1 x edge, repulsion 0.1 instead of pybullet's
+    0.5): a crumpled pile always holds a few layers threaded through each other (vertex-face
+    contact misses edge-edge crossings on the 3.3 cm mesh), and at 6 mm / 0.5 the contact at those
+    threads fed energy into the pile, which then crawled across the table with nothing touching it
+    (crumpled seeds 1, 20, 31 of generator v4: 35, 46 and 221 cm in 4 s of rest; 0.5, 1.2, 5.0 cm
+    with these settings) until it slid off the table edge (the fold_tshirt seed 0 "fall-through").
+    """
     if isinstance(spec, TShirtSpec):
-        return ClothParams(self_collision=True, collision_margin_m=min(0.006, 0.25 * spec.edge_m))
+        return ClothParams(self_collision=True, collision_margin_m=min(0.004, 0.1 * spec.edge_m),
+                           repulsion_stiffness=0.1)
     return ClothParams()
 
 
