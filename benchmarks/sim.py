@@ -28,6 +28,7 @@ from sim.proxy import ProxyGripper, move_together
 from sim.scripted import ScriptedArms
 from sim.coverage import camera_coverage
 from sim.states import InitialStates, StateCache, StateConfig, StateGenerator, states_for
+from sim.tangles import thread_report
 from sim.world import PybulletWorld, WorldConfig, stability_problem
 
 # Two grasp points near the edge facing the front camera, and one point to pick & place.
@@ -282,12 +283,21 @@ def stability_record(gen, cache, world, kind: str, name: str, seed: int) -> dict
         nodes, cov = gen.generate_fresh(world, name, seed)
         problem = stability_problem(nodes, max_sink_m=0.01)
         low_m = float(nodes[:, 2].min())
+        threads = thread_report(nodes, world.garment.triangles, world.flat_nodes_m()).threaded_edges
         if not problem:
             cache.save(world, name, seed, nodes, cov)
     except ClothUnstable as e:
-        problem, cov, low_m = str(e), float("nan"), float("nan")
+        problem, cov, low_m, threads = str(e), float("nan"), float("nan"), -1
     return {"kind": kind, "state": name, "seed": seed, "problem": problem, "coverage": cov,
-            "lowest_node_m": low_m, "wall_s": time.perf_counter() - t0}
+            "lowest_node_m": low_m, "threaded_edges": threads, "wall_s": time.perf_counter() - t0}
+
+
+def _threads_summary(recs) -> str:
+    """Threaded edges (sim.tangles) per state; logs written before they were counted lack them."""
+    t = [r["threaded_edges"] for r in recs if r.get("threaded_edges", -1) >= 0]
+    if not t:
+        return "threaded edges n/a"
+    return f"threaded edges median {np.median(t):.0f} max {max(t)} (states with any: {sum(x > 0 for x in t)})"
 
 
 def _off_target(name: str, cov: float, cfg: StateConfig) -> bool:
@@ -327,7 +337,7 @@ def run_stability(kinds, seeds: int, names=None, log_path=None, seed_start: int 
                 lows = np.array([r["lowest_node_m"] for r in recs], dtype=float)
                 print(f"  {kind:6s} {name:13s} seeds {len(recs):3d}  unstable {len(bad):2d}  off coverage target "
                       f"{off:2d}  coverage min {np.nanmin(c):.3f} median {np.nanmedian(c):.3f} max {np.nanmax(c):.3f}"
-                      f"  lowest node {np.nanmin(lows) * 100:+.1f} cm  "
+                      f"  lowest node {np.nanmin(lows) * 100:+.1f} cm  {_threads_summary(recs)}  "
                       f"({sum(r['wall_s'] for r in recs):.0f} s wall, {time.perf_counter() - t0:.0f} s this run)",
                       flush=True)
                 for r in bad:

@@ -7,7 +7,8 @@ Time advances in control periods of ``substeps`` physics steps. Speed levers (ea
   world can move it (arms only touch cloth through grasp anchors), so control periods advance the
   clock and set the arm joints kinematically along the trajectory without physics steps;
 - settle detection: the cloth counts as at rest once its fastest node is below
-  ``settle_speed_m_s`` for ``settle_periods`` control periods; ``hold(until_settled=True)`` ends then;
+  ``settle_speed_m_s`` for ``settle_periods`` control periods, or once nothing has touched it for
+  ``untouched_rest_s`` (see ``WorldConfig``); ``hold(until_settled=True)`` ends then;
 - self-collision only for garments where layering matters (``ClothParams.self_collision``).
 """
 from __future__ import annotations
@@ -67,6 +68,14 @@ class WorldConfig:
     settle_speed_m_s: float = 0.03
     settle_periods: int = 3
     skip_resting_physics: bool = True
+    # Self-colliding cloth only: nothing in the world moves a cloth that no gripper holds, so
+    # once it has been left alone this long (since a release, a restored state or scripted proxy
+    # steps) it counts as at rest even if its nodes still move. A crumpled T-shirt never gets below
+    # settle_speed_m_s: layers threaded through each other (sim.tangles) keep its self-contact
+    # jittering, and the untouched pile crawled across the table (v5 crumpled seeds 1 and 2 left
+    # the camera's view during missed-grasp attempts in fold_tshirt). None: speed decides alone.
+    # The towel (no self-contact) does come to rest, so it keeps the speed test only.
+    untouched_rest_s: float | None = 2.0
     # Stacked layers landing on the table dent it for a few steps; deeper than this is a failure.
     max_sink_m: float = 0.05
     start_tolerance_rad: float = 0.02
@@ -82,6 +91,8 @@ class WorldConfig:
             raise ConfigError(f"control_period_s must be in (0, 0.2], got {self.control_period_s}")
         if self.grasp_layer_spread_m is not None and not self.grasp_layer_spread_m > 0:
             raise ConfigError(f"WorldConfig.grasp_layer_spread_m must be positive or None, got {self.grasp_layer_spread_m}")
+        if self.untouched_rest_s is not None and not self.untouched_rest_s > 0:
+            raise ConfigError(f"WorldConfig.untouched_rest_s must be positive or None, got {self.untouched_rest_s}")
         for n in ("grasp_radius_m", "settle_speed_m_s", "start_tolerance_rad"):
             if not getattr(self, n) > 0:
                 raise ConfigError(f"WorldConfig.{n} must be positive, got {getattr(self, n)}")
@@ -157,6 +168,7 @@ class PybulletWorld:
         self._prev_nodes = self.cloth.nodes_m()
         self._slow_periods = 0
         self._settled = False
+        self._touched_s = 0.0  # clock time the cloth was last held, released, placed or proxy-stepped
         self.n_physics_steps = 0
 
     def _build(self) -> None:
@@ -264,7 +276,18 @@ class PybulletWorld:
         speed = float(np.max(np.linalg.norm(nodes - self._prev_nodes, axis=1))) / self.control_period_s
         self._prev_nodes = nodes
         self._slow_periods = self._slow_periods + 1 if speed < self.config.settle_speed_m_s else 0
-        self._settled = self._slow_periods >= self.config.settle_periods
+        self._settled = self._slow_periods >= self.config.settle_periods or self._left_alone()
+
+    def _left_alone(self) -> bool:
+        limit = self.config.untouched_rest_s
+        if limit is None or not self.config.cloth_params.self_collision or self._holding_any():
+            return False
+        return self._time_s - self._touched_s >= limit - 1e-9
+
+    def _touch(self) -> None:
+        self._settled = False
+        self._slow_periods = 0
+        self._touched_s = self._time_s
 
     def _check_stable(self, nodes: np.ndarray) -> None:
         problem = stability_problem(nodes, self.config.table_half_extent_m, self.config.arms.table_z_m,
@@ -295,8 +318,7 @@ class PybulletWorld:
         self._anchors[arm] = [p.createSoftBodyAnchor(self.cloth.body_id, i, body, link, physicsClientId=self.client)
                               for i in inside]
         self._anchor_nodes[arm] = inside
-        self._settled = False
-        self._slow_periods = 0
+        self._touch()
         return GraspResult(arm, True, len(inside))
 
     def _held_nodes(self, arm: str) -> set[int]:
@@ -307,8 +329,7 @@ class PybulletWorld:
         for cid in self._anchors[arm]:
             p.removeConstraint(cid, physicsClientId=self.client)
         if self._anchors[arm]:
-            self._settled = False
-            self._slow_periods = 0
+            self._touch()
         self._anchors[arm] = []
         self._anchor_nodes[arm] = []
         self.arms.set_fingers(arm, closed=False)
@@ -370,8 +391,7 @@ class PybulletWorld:
         nodes = state.nodes_m if isinstance(state, ClothState) else state
         self.cloth.set_nodes_m(nodes)
         self._prev_nodes = self.cloth.nodes_m()
-        self._settled = False
-        self._slow_periods = 0
+        self._touch()
 
     def set_joint_positions_rad(self, q14) -> None:
         """Teleport the arms (setup and tests). Refused while busy or holding cloth."""
@@ -389,8 +409,8 @@ class PybulletWorld:
             p.stepSimulation(physicsClientId=self.client)
             self._time_s += self.physics_dt_s
             self.n_physics_steps += 1
-        self._settled = False
-        self._slow_periods = 0
+        # Raw steps move cloth held by scripted proxies the world does not know about.
+        self._touch()
         self._check_stable(self.cloth.nodes_m())
 
     def settle(self, max_s: float = 3.0) -> float:
