@@ -2,12 +2,17 @@
 [--tree fold_towel] [--init flat] [--seeds 0 1 2] [--keypoint-weights W] [--out runs/fold_quality]``.
 
 Runs ``python -m executive.run`` in-process once per seed (sequentially: one simulation at a
-time), keeps the cloth's final node positions (``nodes.npz`` in each episode folder) and prints,
+time), keeps the cloth's node positions (``nodes.npz`` in each episode folder: ``nodes`` at the
+end, ``observed`` at every overhead capture, ``released`` at every release, ``moves`` at the
+start of every arm trajectory; ``flat`` and the keypoint node indices) and prints,
 per seed, the judge's verdict and the residual to the judge's best ideal split by layer: the nodes
 each ideal fold carried over (``c``) or left in place (``-``), in fold order. For every layer: node
 count, mean distance, and the mean residual vector across / along the *first* fold line (cm,
 +across = toward the side that fold carried over from). A layer offset shows as a large mean
 vector; a crumpled layer as a large distance with a small mean vector.
+
+``--fold-set`` / ``--plan-set`` override ``FoldConfig`` / the garment's fold-plan config for a
+sweep (``--fold-set arc_span_fraction=0.75`` is the first sessions' circular arc).
 """
 from __future__ import annotations
 
@@ -72,13 +77,17 @@ def layer_residuals(nodes_m: np.ndarray, flat_m: np.ndarray, keypoints: dict, ki
 
 
 def _parse_overrides(pairs: list[str], what: str) -> dict:
-    """``name=value`` pairs; a value is a float or comma-separated floats (a tuple)."""
+    """``name=value`` pairs; a value is a float, comma-separated floats (a tuple), else a string."""
     out = {}
     for pair in pairs:
         name, sep, value = pair.partition("=")
         if not sep:
             raise SystemExit(f"{what} override {pair!r} is not name=value")
-        parts = [float(v) for v in value.split(",")]
+        try:
+            parts = [float(v) for v in value.split(",")]
+        except ValueError:
+            out[name] = value
+            continue
         out[name] = tuple(parts) if "," in value else parts[0]
     return out
 
@@ -90,6 +99,7 @@ def _services_keeping_nodes(folder: Path, fold_config: FoldConfig):
 
     def cell(options, perception):
         c = base.cell(options, perception)
+        # Instrumentation only: the world's own methods, wrapped on this instance to record nodes.
         close, capture, before = c.close, c.backend.capture, []
 
         def capture_and_keep(camera="overhead"):
@@ -108,6 +118,13 @@ def _services_keeping_nodes(folder: Path, fold_config: FoldConfig):
                 opened.append(c.backend.cloth_nodes_m())
             return open_gripper(arm)
         c.backend.open_gripper = open_and_keep
+        moves = []
+        execute = c.backend.execute
+
+        def execute_and_keep(trajectory):
+            moves.append(c.backend.cloth_nodes_m())
+            return execute(trajectory)
+        c.backend.execute = execute_and_keep
 
         def close_and_keep():
             w = c.backend
@@ -115,7 +132,7 @@ def _services_keeping_nodes(folder: Path, fold_config: FoldConfig):
             np.savez(folder / "nodes.npz", nodes=w.cloth_nodes_m(), flat=w.flat_nodes_m(),
                      keypoint_names=np.array(list(g.keypoints)), keypoint_nodes=np.array(list(g.keypoints.values())),
                      kind=np.array(g.kind), observed=np.array(before),
-                     released=np.array(opened) if opened else np.zeros((0,) + w.cloth_nodes_m().shape))
+                     moves=np.array(moves), released=np.array(opened) if opened else np.zeros((0,) + w.cloth_nodes_m().shape))
             close()
         c.close = close_and_keep
         return c
@@ -170,7 +187,8 @@ def cli(argv=None) -> None:
     p.add_argument("--fold-set", nargs="*", default=[], metavar="NAME=VALUE",
                    help="override skills.config.FoldConfig fields (floats; tuples comma-separated)")
     p.add_argument("--plan-set", nargs="*", default=[], metavar="NAME=VALUE",
-                   help="override the garment's fold-plan config (trees.config.TowelFoldConfig / TshirtFoldConfig)")
+                   help="override the garment's fold-plan config (trees.config.TowelFoldConfig / TshirtFoldConfig), e.g. "
+                        "sleeve_skill=pick_place")
     a = p.parse_args(argv)
     fold_config = replace(FoldConfig(), **_parse_overrides(a.fold_set, "FoldConfig"))
     plan = _parse_overrides(a.plan_set, "fold plan")

@@ -1,4 +1,5 @@
-"""Fold (both arms at once): two simultaneous pick & places, each along an arc over the fold line."""
+"""Fold (both arms at once): two simultaneous pick & places, each along an arc over the fold line;
+or one arm's pick & place along the same arc (a T-shirt sleeve onto the body)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -56,16 +57,33 @@ def fold_arc_m(pick_m: np.ndarray, place_m: np.ndarray, cfg: FoldConfig = FoldCo
     return out
 
 
+def _one_arm(motion: MotionPlanner, inputs: SkillInputs, pick_m: np.ndarray, place_m: np.ndarray,
+             rot: dict) -> dict[str, int]:
+    """The arm that reaches a one-arm fold's pick and place better (as pick & place chooses)."""
+    from skills.pick_place import choose_arm
+    places = {arm: Pose(place_m, rot[arm]) for arm in ARMS}
+    return {choose_arm(motion, pick_m, places, rot, inputs.q_start_rad): 0}
+
+
 def plan_fold(motion: MotionPlanner, inputs: SkillInputs, cfg: FoldConfig = FoldConfig()) -> FoldPlan:
     params: FoldParams = inputs.params
-    if len(params.picks_px) != 2 or len(params.places_px) != 2:
-        raise InvalidSkillInput(f"a fold needs two picks and two places, got {len(params.picks_px)} and "
-                                f"{len(params.places_px)}")
+    n_pairs = len(params.picks_px)
+    if n_pairs not in (1, 2) or len(params.places_px) != n_pairs:
+        raise InvalidSkillInput(f"a fold needs two picks and two places (or one of each), got "
+                                f"{len(params.picks_px)} and {len(params.places_px)}")
     da = motion.dual_arm
     picks = np.stack([grasp_point_m(inputs.frame, p, cfg.grasp.geometry) for p in params.picks_px])
     places = np.stack([place_point_m(inputs.frame, p, cfg.place_height_m) for p in params.places_px])
-    which = assign_arms(picks, {arm: da.base_pose(arm).position_m for arm in ARMS})
     rot = {arm: da.grasp_rotation(arm, 0.0) for arm in ARMS}
+    if n_pairs == 2:
+        which = assign_arms(picks, {arm: da.base_pose(arm).position_m for arm in ARMS})
+    elif params.arm is not None:
+        if params.arm not in ARMS:
+            raise InvalidSkillInput(f"arm must be one of {ARMS} or None, got {params.arm!r}")
+        which = {params.arm: 0}
+    else:
+        which = _one_arm(motion, inputs, picks[0], places[0], rot)
+    arms = tuple(a for a in ARMS if a in which)
     pick = {arm: Pose(picks[i], rot[arm]) for arm, i in which.items()}
     place = {}
     for arm, i in which.items():
@@ -79,16 +97,16 @@ def plan_fold(motion: MotionPlanner, inputs: SkillInputs, cfg: FoldConfig = Fold
         place[arm] = Pose(places[i] + shift, rot[arm])
     got = approach_and_grasp(motion, inputs.q_start_rad, pick, cfg.grasp)
 
-    arcs = {a: fold_arc_m(pick[a].position_m, place[a].position_m, cfg) for a in ARMS}
-    steps = [{a: Pose(arcs[a][k], rot[a]) for a in ARMS} for k in range(len(cfg.arc_angles_deg))] + [dict(place)]
+    arcs = {a: fold_arc_m(pick[a].position_m, place[a].position_m, cfg) for a in arms}
+    steps = [{a: Pose(arcs[a][k], rot[a]) for a in arms} for k in range(len(cfg.arc_angles_deg))] + [dict(place)]
     q_arc = motion.chain(got.q_end_rad, steps)
-    done = release_and_retreat(motion, q_arc[-1], ARMS, inputs.q_start_rad, cfg.grasp)
+    done = release_and_retreat(motion, q_arc[-1], arms, inputs.q_start_rad, cfg.grasp)
     phases = got.phases + [
         move(motion, got.q_end_rad, [q_arc[0]], "lift"),
-        CheckHolding(ARMS),
+        CheckHolding(arms),
         move(motion, q_arc[0], q_arc[1:], "fold over"),
     ] + done.phases
-    return FoldPlan(phases, {a: pick[a].position_m for a in ARMS}, {a: place[a].position_m for a in ARMS})
+    return FoldPlan(phases, {a: pick[a].position_m for a in arms}, {a: place[a].position_m for a in arms})
 
 
 class Fold(SkillLeaf):

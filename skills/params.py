@@ -43,10 +43,13 @@ class PickPlaceParams:
 
 @dataclass(frozen=True)
 class FoldParams:
-    """Two simultaneous pick & places (both arms at once); the skill assigns arms to pairs."""
+    """Two simultaneous pick & places (both arms at once); the skill assigns arms to pairs. Or one
+    pick & place carried on the fold's arc by one arm: ``arm``, or (None) the one that reaches
+    better; ``arm`` is ignored for two pairs."""
 
-    picks_px: tuple[tuple[float, float], tuple[float, float]]
-    places_px: tuple[tuple[float, float], tuple[float, float]]
+    picks_px: tuple[tuple[float, float], ...]
+    places_px: tuple[tuple[float, float], ...]
+    arm: str | None = None
 
 
 @dataclass(frozen=True)

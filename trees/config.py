@@ -165,12 +165,17 @@ class TshirtFoldConfig:
     # The sleeve's cuff is carried this high (m): at the unfold's 0.18 m the hanging sleeve dragged
     # its shoulder ~45 px (~9 cm) inward (fold_tshirt from flat, seed 0).
     sleeve_lift_m: float | None = 0.08
+    # "fold": each sleeve goes over as a one-arm fold (the fold skill's arc; sleeve_lift_m unused);
+    # "pick_place": carried straight at sleeve_lift_m (trees.fold_plans.tshirt_steps has the numbers).
+    sleeve_skill: str = "fold"
 
     def __post_init__(self):
         for n in ("hem_mix", "shoulder_pick_fraction", "shoulder_place_fraction"):
             _fraction(n, getattr(self, n))
         if self.sleeve_lift_m is not None and not (math.isfinite(self.sleeve_lift_m) and self.sleeve_lift_m > 0):
             raise ConfigError(f"sleeve_lift_m must be positive (or None for the skill's own), got {self.sleeve_lift_m!r}")
+        if self.sleeve_skill not in ("fold", "pick_place"):
+            raise ConfigError(f"sleeve_skill must be 'fold' or 'pick_place', got {self.sleeve_skill!r}")
         if self.shoulder_place_fraction >= self.shoulder_pick_fraction:
             raise ConfigError("shoulder_place_fraction must be below shoulder_pick_fraction")
 

@@ -20,7 +20,7 @@ import py_trees
 from py_trees.common import Access, Status
 
 from kinematics.errors import FabricFoldError
-from skills.params import PickPlaceParams
+from skills.params import FoldParams, PickPlaceParams
 from trees.config import KeypointRecallConfig, UnfoldConfig
 from trees.deps import PerceptionKit, SkillLeaves
 from trees.episode import AttemptSpec, BudgetGuard, ClearAttempt, RecordAttempt
@@ -64,7 +64,8 @@ class PlanFoldStep(py_trees.behaviour.Behaviour):
             self.feedback_message = str(e)
             return Status.FAILURE
         tries = self._failed_tries()
-        if isinstance(params, PickPlaceParams) and tries:
+        one_arm = isinstance(params, PickPlaceParams) or (isinstance(params, FoldParams) and len(params.picks_px) == 1)
+        if one_arm and tries:
             # The first try lets the skill pick the arm; retries force each arm in turn, since a
             # one-arm step the chosen arm cannot plan may suit the other.
             params = replace(params, arm=_RETRY_ARMS[(tries - 1) % len(_RETRY_ARMS)])

@@ -49,6 +49,13 @@ def tshirt_sleeve(keypoints: KeypointSet, side: str, config: TshirtFoldConfig) -
     return PickPlaceParams(pick_px=_px(sleeve), place_px=_px(place), lift_m=config.sleeve_lift_m)
 
 
+def tshirt_sleeve_fold(keypoints: KeypointSet, side: str, config: TshirtFoldConfig) -> FoldParams:
+    """``tshirt_sleeve``'s pick and place as a one-arm fold: the cuff carried on the fold's arc over
+    the shoulder instead of pick & place's straight carry at ``sleeve_lift_m``."""
+    p = tshirt_sleeve(keypoints, side, config)
+    return FoldParams(picks_px=(p.pick_px,), places_px=(p.place_px,))
+
+
 def tshirt_shoulders_to_waist(keypoints: KeypointSet, config: TshirtFoldConfig) -> FoldParams:
     """Both arms: pick near each shoulder, place just above the same-side hem corner."""
     k = _need(keypoints, ("left_shoulder", "right_shoulder", "left_waist", "right_waist"), "shoulders to waist")
@@ -96,9 +103,16 @@ class FoldStep:
 
 
 def tshirt_steps(config: TshirtFoldConfig) -> tuple[FoldStep, ...]:
-    """The paper's order: left sleeve, right sleeve, then shoulders onto the waist."""
-    return (FoldStep("left sleeve", "pick_place", lambda kp: tshirt_sleeve(kp, "left", config)),
-            FoldStep("right sleeve", "pick_place", lambda kp: tshirt_sleeve(kp, "right", config)),
+    """The paper's order: left sleeve, right sleeve, then shoulders onto the waist.
+
+    Sleeves go over as one-arm folds unless ``config.sleeve_skill`` is "pick_place". Carried by pick & place (a straight line 8 cm
+    up), the first sleeve of the flat T-shirt, seed 0, landed 6.4 cm (mean node distance) from
+    the judge's ideal, 3.4 cm of it sideways, and pulled the body 1.1 cm; on the fold's arc
+    1.8 cm, body 0.1 cm (the whole fold: judge 3.38 cm, area 0.87 -> 2.73 cm, 0.92)."""
+    skill = config.sleeve_skill
+    sleeve = tshirt_sleeve_fold if skill == "fold" else tshirt_sleeve
+    return (FoldStep("left sleeve", skill, lambda kp: sleeve(kp, "left", config)),
+            FoldStep("right sleeve", skill, lambda kp: sleeve(kp, "right", config)),
             FoldStep("shoulders to waist", "fold", lambda kp: tshirt_shoulders_to_waist(kp, config)))
 
 

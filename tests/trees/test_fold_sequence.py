@@ -2,7 +2,7 @@ import py_trees
 import pytest
 from py_trees.common import Status
 
-from fakes import (FakeWorld, fake_leaves, fake_perception, flat_towel_uv, flat_tshirt_uv, run_tree,
+from fakes import (FakeWorld, fake_leaves, fake_perception, flat_towel_uv, flat_tshirt_uv, keypoint_set, run_tree,
                    setup_kwargs)
 from kinematics.errors import ConfigError
 from skills.params import FoldParams, PickPlaceParams
@@ -23,13 +23,13 @@ def test_tshirt_fold_order_left_sleeve_right_sleeve_shoulders():
     root = shirt_tree(world)
     run_tree(root, world)
     assert root.status == Status.SUCCESS
+    # Sleeves go over as one-arm folds (one pick, one place), then both arms fold the body.
     assert [(n, s) for n, s, _ in world.calls] == [
-        ("pick_place (left sleeve)", "pick_place"), ("pick_place (right sleeve)", "pick_place"),
-        ("fold (shoulders to waist)", "fold")]
+        ("fold (left sleeve)", "fold"), ("fold (right sleeve)", "fold"), ("fold (shoulders to waist)", "fold")]
     uv = flat_tshirt_uv()
-    assert isinstance(world.calls[0][2], PickPlaceParams) and world.calls[0][2].pick_px == uv["left_sleeve"]
-    assert world.calls[1][2].pick_px == uv["right_sleeve"]
-    assert isinstance(world.calls[2][2], FoldParams)
+    assert isinstance(world.calls[0][2], FoldParams) and world.calls[0][2].picks_px == (uv["left_sleeve"],)
+    assert world.calls[1][2].picks_px == (uv["right_sleeve"],)
+    assert isinstance(world.calls[2][2], FoldParams) and len(world.calls[2][2].picks_px) == 2
     assert BB.get(FOLDED_KEY) is True
     # One capture for the gate, then one before each of the three fold steps (re-detection).
     assert world.captures == 4
@@ -42,7 +42,7 @@ def test_unfold_runs_before_the_fold():
     run_tree(root, world)
     assert root.status == Status.SUCCESS
     skills = [s for _, s, _ in world.calls]
-    assert skills[0] == "fling" and skills[-3:] == ["pick_place", "pick_place", "fold"]
+    assert skills[0] == "fling" and skills[-3:] == ["fold", "fold", "fold"]
 
 
 def test_keypoints_are_redetected_before_each_step():
@@ -59,32 +59,51 @@ def test_keypoints_are_redetected_before_each_step():
             world.uv = moved
         if root.status != Status.RUNNING:
             break
-    assert world.calls[1][2].pick_px == (50.0, 30.0)
+    assert world.calls[1][2].picks_px == ((50.0, 30.0),)
 
 
 def test_failed_fold_step_is_retried_then_succeeds():
     world = FakeWorld(coverage=0.9)
-    world.script("pick_place", "no cloth grasped: left", True)
+    world.script("fold", "no cloth grasped: left", True)
     root = shirt_tree(world)
     run_tree(root, world)
     assert root.status == Status.SUCCESS
-    assert [n for n, _, _ in world.calls][:2] == ["pick_place (left sleeve)", "pick_place (left sleeve)"]
+    assert [n for n, _, _ in world.calls][:2] == ["fold (left sleeve)", "fold (left sleeve)"]
     # The first try leaves the arm to the skill; the retry forces one arm.
     assert world.calls[0][2].arm is None and world.calls[1][2].arm == "left"
 
 
 def test_sleeve_retries_try_each_arm():
     world = FakeWorld(coverage=0.9)
-    world.script("pick_place", "unreachable: a", "unreachable: b", True)
+    world.script("fold", "unreachable: a", "unreachable: b", True)
     root = shirt_tree(world)
     run_tree(root, world)
     assert root.status == Status.SUCCESS
     assert [p.arm for _, _, p in world.calls[:3]] == [None, "left", "right"]
 
 
+def test_pick_and_place_sleeves_remain_available():
+    from trees.fold_plans import tshirt_steps
+    from trees.config import TshirtFoldConfig
+    steps = tshirt_steps(TshirtFoldConfig(sleeve_skill="pick_place"))
+    assert [s.skill for s in steps] == ["pick_place", "pick_place", "fold"]
+    assert isinstance(steps[0].plan(keypoint_set("tshirt", flat_tshirt_uv())), PickPlaceParams)
+    with pytest.raises(ConfigError, match="sleeve_skill"):
+        TshirtFoldConfig(sleeve_skill="fling")
+
+
+def test_two_arm_fold_retries_leave_the_arms_to_the_skill():
+    world = FakeWorld(coverage=0.9)
+    world.script("fold", True, True, "unreachable: a", True)
+    root = shirt_tree(world)
+    run_tree(root, world)
+    assert root.status == Status.SUCCESS
+    assert [p.arm for _, _, p in world.calls[2:4]] == [None, None]
+
+
 def test_three_failures_of_a_fold_step_end_with_reason():
     world = FakeWorld(coverage=0.9)
-    world.script("pick_place", "unreachable: a", "unreachable: b", "unreachable: c")
+    world.script("fold", "unreachable: a", "unreachable: b", "unreachable: c")
     root = shirt_tree(world)
     run_tree(root, world)
     assert root.status == Status.FAILURE

@@ -48,8 +48,8 @@ def test_fold_sequence_goes_on_with_keypoints_the_last_folds_left_alone():
     uv = flat_tshirt_uv()
     root = _run(world, TreeConfig(recall=KeypointRecallConfig(moved_radius_px=10)))
     assert root.status == Status.SUCCESS, BB.get(FAILURE_REASON_KEY)
-    assert [s for _, s, _ in world.calls] == ["pick_place", "pick_place", "fold"]
-    assert world.calls[1][2].pick_px == uv["right_sleeve"]
+    assert [s for _, s, _ in world.calls] == ["fold", "fold", "fold"]  # sleeves are one-arm folds
+    assert world.calls[1][2].picks_px == (uv["right_sleeve"],)
     assert "right_sleeve" not in BB.get(RECALLED_KEY)  # picked by the second fold: not recalled for the third
     assert "left_shoulder" in BB.get(RECALLED_KEY)
 
