@@ -6,8 +6,10 @@ of the keypoints the second sleeve needs (shoulder, cuff and waist corners of th
 all still where they were). A keypoint missing now is therefore taken from the previous step's
 set when nothing since has been picked near it and the current mask still has cloth under it
 (or, when a fold nearby dragged it a little, at the nearest cloth pixel within a small radius);
-a fresh detection always wins. A towel with three corners known gets its fourth from the
-parallelogram. The recalled names go on the blackboard and into the trace.
+a fresh detection wins unless it lies farther than ``snap_radius_px`` from a remembered keypoint no
+pick came near (the detector confusing a partly folded garment: the remembered one is kept). A
+towel with three corners known gets its fourth from the parallelogram. The recalled names go on
+the blackboard and into the trace.
 """
 from __future__ import annotations
 
@@ -64,7 +66,7 @@ def recall(fresh: KeypointSet, remembered: KeypointSet | None, mask: np.ndarray,
     out, recalled = [], []
     for kp in fresh.keypoints:
         old = remembered.get(kp.name)
-        if kp.visible or old is None:
+        if old is None or not old.visible:
             out.append(kp)
             continue
         uv = np.asarray(old.uv_px, dtype=float)
@@ -72,9 +74,18 @@ def recall(fresh: KeypointSet, remembered: KeypointSet | None, mask: np.ndarray,
         if near_pick:
             out.append(kp)
             continue
+        if kp.visible:
+            # A fold drags a keypoint it did not pick at most snap_radius_px; a detection farther
+            # from where it was is the detector confusing the partly folded garment (flat
+            # T-shirt, seed 2, after both sleeves: "right_shoulder" found at the hem corner,
+            # 240 px from the shoulder no fold had touched, "left_shoulder" on the other one).
+            if float(np.linalg.norm(np.asarray(kp.uv_px, dtype=float) - uv)) <= config.snap_radius_px:
+                out.append(kp)
+                continue
+        name = f"{kp.name} (kept)" if kp.visible else kp.name
         if _cloth_near(mask, uv, config.on_cloth_window_px) is not None:
             out.append(Keypoint(kp.name, old.uv_px, old.confidence, True))
-            recalled.append(kp.name)
+            recalled.append(name)
             continue
         # Dragged a little by a fold nearby (a shoulder when its sleeve goes over): the cloth's
         # nearest edge pixel is where that corner went.
@@ -83,7 +94,7 @@ def recall(fresh: KeypointSet, remembered: KeypointSet | None, mask: np.ndarray,
             out.append(kp)
             continue
         out.append(Keypoint(kp.name, (float(snapped[0]), float(snapped[1])), 0.5 * old.confidence, True))
-        recalled.append(kp.name)
+        recalled.append(name)
     return replace(fresh, keypoints=tuple(out)), tuple(recalled)
 
 

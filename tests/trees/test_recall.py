@@ -30,6 +30,22 @@ def test_recall_fills_only_undetected_keypoints_away_from_picks_and_on_cloth():
     assert off is now and none == ()
 
 
+def test_a_detection_far_from_an_untouched_keypoint_is_distrusted():
+    # Flat T-shirt seed 2 after both sleeves: the detector put "right_shoulder" on the hem corner.
+    uv = flat_tshirt_uv()
+    before = keypoint_set("tshirt", uv)
+    mask = np.ones((64, 64), bool)
+    cfg = KeypointRecallConfig(moved_radius_px=5, snap_radius_px=8)
+    jumped = dict(uv, right_shoulder=uv["right_waist"], left_shoulder=(uv["left_shoulder"][0] + 3.0, uv["left_shoulder"][1]))
+    merged, names = recall(keypoint_set("tshirt", jumped), before, mask, [uv["left_sleeve"]], cfg)
+    assert merged.uv("right_shoulder").tolist() == list(uv["right_shoulder"])  # kept where it was
+    assert "right_shoulder (kept)" in names
+    assert merged.uv("left_shoulder").tolist() == [uv["left_shoulder"][0] + 3.0, uv["left_shoulder"][1]]  # dragged a bit: fresh wins
+    # A pick near it since: the fold may have carried it anywhere, so the fresh detection stands.
+    merged, names = recall(keypoint_set("tshirt", jumped), before, mask, [uv["right_shoulder"]], cfg)
+    assert merged.uv("right_shoulder").tolist() == list(uv["right_waist"]) and not any("right_shoulder" in n for n in names)
+
+
 def _run(world, config, lose_after_first=True):
     root = fold_tshirt(config=config, leaves=fake_leaves(world), perception=fake_perception(world))
     tree = py_trees.trees.BehaviourTree(root)
