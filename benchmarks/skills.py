@@ -106,22 +106,32 @@ def _valid_line_grasp(world, a_m, b_m, reach_m: float = 0.70, min_gap_m: float =
     return in_reach and np.linalg.norm(pts[0, :2] - pts[1, :2]) >= min_gap_m
 
 
-def adjacent_corner_pair(world) -> tuple[str, str]:
+def adjacent_corner_pair(world, prefer_long_edge: bool = False) -> tuple[str, str]:
     """The adjacent towel corners that are best to grasp: a valid two-arm grasp if any pair is,
     both uncovered if possible (a corner under another layer cannot be pinched from above), then
-    the pair farthest apart."""
+    (with ``prefer_long_edge``) the pair on one of the towel's long edges, then the pair farthest
+    apart.
+
+    Held by a short edge the towel hangs its long way down, and the hanging sim cloth narrows
+    toward its free edge (towel seeds 2, 3, 6, 8 by a 0.4 m edge: the far corners 0.16-0.27 m
+    apart when the swing starts; seeds 4, 7 by a 0.5 m edge: 0.37-0.45 m).
+    """
     kp = world.keypoint_positions_m()
     cam, frame = world.camera("overhead"), world.capture("overhead")
     names = ("corner1", "corner2", "corner3", "corner4")
+    flat, index = world.garment.vertices_m, world.garment.keypoints
 
-    def visible(n):
+    def visible(n) -> int:
         u, v = np.rint(cam.project(kp[n][None])[0]).astype(int)
         if not (0 <= u < cam.width_px and 0 <= v < cam.height_px):
-            return False
-        return abs(frame.depth_m[v, u] - cam.depth_of(kp[n][None])[0]) < 0.01
+            return 0
+        return int(abs(frame.depth_m[v, u] - cam.depth_of(kp[n][None])[0]) < 0.01)
+
+    def rest_length_m(p) -> float:
+        return round(float(np.linalg.norm(flat[index[p[0]]] - flat[index[p[1]]])), 3) if prefer_long_edge else 0.0
     pairs = [(names[i], names[(i + 1) % 4]) for i in range(4)]
     return max(pairs, key=lambda p: (_valid_line_grasp(world, kp[p[0]], kp[p[1]]), visible(p[0]) + visible(p[1]),
-                                     np.linalg.norm(kp[p[0]] - kp[p[1]])))
+                                     rest_length_m(p), np.linalg.norm(kp[p[0]] - kp[p[1]])))
 
 
 @dataclass(frozen=True)
@@ -138,6 +148,11 @@ class FlingTrial:
     # Farthest held node from the grasped keypoints, measured on the flat mesh: a few cm is the
     # keypoint's own patch; more means the gripper also anchored another layer of the pile.
     grasp_spread_m: float = float("nan")
+    reached_swing: bool = False  # the arms started the swing (the plan and the pickup held)
+    # Fastest tool (m/s, over one control period) while both grippers held cloth, and at the release.
+    peak_tool_speed_m_s: float = float("nan")
+    release_tool_speed_m_s: float = float("nan")
+    pair: tuple[str, str] = ("", "")  # the grasped keypoints
 
 
 def _note_held_nodes(world) -> dict:
@@ -153,6 +168,34 @@ def _note_held_nodes(world) -> dict:
     return held
 
 
+def _note_tool_speeds(world) -> dict:
+    """Record the fastest tool speed while both grippers hold cloth, and the speed when the first
+    holding gripper opens."""
+    noted = {"peak": 0.0, "release": float("nan")}
+    step, open_gripper = world.step, world.open_gripper
+    prev, last_speed = [None], [0.0]
+
+    def tools():
+        return np.array([world.tool_position_m(arm) for arm in ("left", "right")])
+
+    def step_and_note():
+        busy = step()
+        now = tools()
+        if prev[0] is not None:
+            last_speed[0] = float(np.linalg.norm(now - prev[0], axis=1).max()) / world.control_period_s
+            if world.is_holding("left") and world.is_holding("right"):
+                noted["peak"] = max(noted["peak"], last_speed[0])
+        prev[0] = now
+        return busy
+
+    def open_and_note(arm):
+        if world.is_holding(arm) and np.isnan(noted["release"]):
+            noted["release"] = last_speed[0]
+        open_gripper(arm)
+    world.step, world.open_gripper = step_and_note, open_and_note
+    return noted
+
+
 def grasp_spread_m(world, held: dict, keypoints) -> float:
     flat = world.garment.vertices_m[:, :2]
     targets = flat[[world.garment.keypoints[k] for k in keypoints]]
@@ -163,25 +206,32 @@ def grasp_spread_m(world, held: dict, keypoints) -> float:
     return float(d.max())
 
 
-def fling_trial(garment: str, seed: int, rig: Rig | None = None) -> FlingTrial:
+def fling_trial(garment: str, seed: int, rig: Rig | None = None, config=None,
+                prefer_long_edge: bool = False) -> FlingTrial:
+    """One fling from the crumpled state ``seed``: towel by two adjacent corners
+    (``adjacent_corner_pair``), T-shirt by its shoulders; ``config`` a ``FlingConfig`` (default
+    when None)."""
     from skills.fling import Fling
     rig = rig or make_rig(garment)
     try:
         st = InitialStates().apply(rig.world, "crumpled", seed)
         kp = rig.world.keypoint_positions_m()
         if garment == "towel":
-            a, b = adjacent_corner_pair(rig.world)
+            a, b = adjacent_corner_pair(rig.world, prefer_long_edge)
         else:
             a, b = "left_shoulder", "right_shoulder"
         observe(rig.world)
         py_trees.blackboard.Blackboard.set("/params/fling", line_params(rig.world, kp[a], kp[b]))
         held = _note_held_nodes(rig.world)
-        leaf = Fling("fling", "/params/fling")
+        speeds = _note_tool_speeds(rig.world)
+        leaf = Fling("fling", "/params/fling", config)
         status, res, wall = run_leaf(leaf, rig)
         log = leaf.stretch_log
         return FlingTrial(seed, st.coverage, rig.world.mesh_coverage(), status.name, res.reason,
                           leaf.max_tracking_error_m, log.widths_m[-1] if log.widths_m else float("nan"),
-                          log.stop_reason, wall, grasp_spread_m(rig.world, held, (a, b)))
+                          log.stop_reason, wall, grasp_spread_m(rig.world, held, (a, b)),
+                          reached_swing=any(s.phase == "swing" for s in leaf.tracking), pair=(a, b),
+                          peak_tool_speed_m_s=speeds["peak"], release_tool_speed_m_s=speeds["release"])
     finally:
         rig.close()
 
@@ -436,6 +486,9 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description="Skill-level figures in the pybullet dry-run")
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--only", default="", help="plan | pick_place | fold | fling | drag (default: all)")
+    ap.add_argument("--towel-pair", choices=("farthest", "long-edge"), default="farthest",
+                    help="fling: which adjacent towel corners (see adjacent_corner_pair)")
+    ap.add_argument("--fling-garments", default="towel,tshirt", help="fling: comma-separated garments")
     args = ap.parse_args(argv)
     seeds = range(args.seeds)
     if args.only in ("", "plan"):
@@ -454,16 +507,21 @@ def main(argv=None) -> None:
                   f"p90 {t.p90_error_m * 100:.2f} cm, max {t.max_error_m * 100:.2f} cm")
         print(_summary("fold p90 mirror error (m)", [t.p90_error_m for t in trials]))
     if args.only in ("", "fling"):
-        for garment in ("towel", "tshirt"):
-            trials = [fling_trial(garment, s) for s in seeds]
-            for t in trials:
-                print(f"fling {garment} seed {t.seed}: coverage {t.coverage_before:.3f} -> {t.coverage_after:.3f} "
+        for garment in args.fling_garments.split(","):
+            trials = []
+            for s in seeds:  # each line as its trial ends: a T-shirt trial takes ~1 min
+                t = fling_trial(garment, s, prefer_long_edge=args.towel_pair == "long-edge")
+                trials.append(t)
+                print(f"fling {garment} seed {t.seed} ({'-'.join(t.pair)}): coverage {t.coverage_before:.3f} -> {t.coverage_after:.3f} "
                       f"[{t.status} {t.reason}] stretch {t.stretch_width_m:.2f} m ({t.stretch_reason}) "
                       f"grasp spread {t.grasp_spread_m * 100:.0f} cm, "
-                      f"track {t.max_tracking_error_m * 1000:.1f} mm, {t.wall_s:.1f} s wall")
+                      f"track {t.max_tracking_error_m * 1000:.1f} mm, tool speed peak {t.peak_tool_speed_m_s:.2f} m/s "
+                      f"/ at release {t.release_tool_speed_m_s:.2f} m/s, {t.wall_s:.1f} s wall", flush=True)
             print(f"fling {garment}: mean coverage {np.mean([t.coverage_before for t in trials]):.3f} -> "
                   f"{np.mean([t.coverage_after for t in trials]):.3f} over {len(trials)} seeds; "
-                  f"max tracking error {max(t.max_tracking_error_m for t in trials) * 1000:.1f} mm")
+                  f"max tracking error {max(t.max_tracking_error_m for t in trials) * 1000:.1f} mm; "
+                  f"{sum(t.reached_swing for t in trials)}/{len(trials)} reached the swing"
+                  + (f" (towel pair rule: {args.towel_pair})" if garment == "towel" else ""))
             clean = [t for t in trials if t.grasp_spread_m <= FLING_CLEAN_SPREAD_M]
             if clean:
                 print(f"fling {garment}, grasps within {FLING_CLEAN_SPREAD_M * 100:.0f} cm of the keypoints "

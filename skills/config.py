@@ -40,7 +40,8 @@ class FlingConfig:
     Defaults: ~2-3 cm stretch steps until the top edge is straight (FlingBot / Cloth Funnels),
     width <= 0.7 m, swing 0.38 m forward at 0.62 m (about the Gen3's reach there), then down and
     back through the lay-down points to a release 6 cm up. Tuned in pybullet on crumpled-towel seeds
-    0, 3, 5, 6, 7 (``python -m benchmarks.skills --only fling`` reports all ten). A straight-down
+    0, 3, 5, 6, 7 (first sessions) and 2, 3, 6, 8 (``past_taut_m``, ``lay_points_m``; third
+    session); ``python -m benchmarks.skills --only fling`` reports all ten. A straight-down
     Gen3 tool tops out near 0.57 m, so above ``tilt_above_m`` the grippers lean inward by
     ``fling_tilt_rad``.
     """
@@ -49,7 +50,8 @@ class FlingConfig:
     pickup_height_m: float = 0.15  # straight up from the grasps before moving to the fling line
     # Grasps closer than close_grasp_gap_m that upright grippers cannot take (clearance refused or
     # out of reach) are tried again with the wrists tilted apart by each of these (rad) in turn.
-    # Crumpled T-shirt seeds 0-9 (shoulders 5-21 cm apart): 3 plans at 0, 7 with these.
+    # Crumpled T-shirt seeds 0-9 by the shoulders (states at 0a96389): 4 of 10 flings reached the
+    # swing upright only, 6 with these; the 4 left have shoulders 3-10 cm apart.
     close_grasp_gap_m: float = 0.25
     close_grasp_tilts_rad: tuple[float, ...] = (0.3, 0.6, 0.9)
     lift_height_m: float = 0.45  # stretch height: the cloth should hang mostly free of the table
@@ -61,7 +63,11 @@ class FlingConfig:
     # at 1.5 cm and at 1 cm).
     taut_sag_m: float = 0.015
     sag_settled_m: float = 0.01  # ... or the sag changed less than this over one step
-    past_taut_m: float = 0.0  # once taut, widen this much more in one move (capped at max_width_m)
+    # Once taut, widen this much more in one move (capped at max_width_m). The hanging sim cloth
+    # narrows toward its free edge, less so the wider its top edge is held (towel seed 7 by its
+    # 0.5 m edge: far corners 0.24 m apart at 0.30 m, 0.45 m at 0.60 m). Towel seeds 2, 3, 6, 8:
+    # mean coverage 0.661 at 0, 0.713 at 0.03, 0.661 at 0.06 (seed 3 fell to 0.53).
+    past_taut_m: float = 0.03
     fling_height_m: float = 0.62
     tilt_above_m: float = 0.40
     fling_tilt_rad: float = 0.6  # inward lean of the tool for the high part of the fling
@@ -75,8 +81,13 @@ class FlingConfig:
     # (back from the front point, height) of the tools between the forward swing and the release:
     # lay the cloth down front to back. Without air drag the swing cannot throw the towel flat; a
     # fast back-and-down pull from the front drags its far edge back with it (seed 0: lands
-    # 0.33 m long of 0.5), dropping straight down piles it under the tools.
-    lay_points_m: tuple[tuple[float, float], ...] = ((0.05, 0.40), (0.25, 0.20))
+    # 0.33 m long of 0.5), dropping straight down piles it under the tools. From 0.45 m the tools
+    # run about straight to the release, going back about as fast as they come down, so the cloth
+    # is laid about as fast as it touches down; the earlier (0.05, 0.40), (0.25, 0.20) came down
+    # 0.22 m almost in place first and a 0.5 m drop piled its free edge at the front. Towel
+    # seeds 2, 3, 6, 8 with past_taut_m 0.03: mean coverage 0.713 -> 0.738; the six other seeds:
+    # 0.720 (old defaults) -> 0.719, i.e. no gain there.
+    lay_points_m: tuple[tuple[float, float], ...] = ((0.05, 0.45), (0.30, 0.25))
     swing_back_m: float = 0.15
     release_height_m: float = 0.06
     front_camera: str = "front"

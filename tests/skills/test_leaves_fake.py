@@ -69,7 +69,9 @@ def test_fling_runs_to_success_one_period_per_tick_and_stretches_until_taut(dual
     # grasped 0.48 m apart, the fake sheet is taut at 0.6 m: the stretch must stop near it, at most
     # one step past (at 0.598 m the rope still sags 2.1 cm, above the 1.5 cm taut threshold)
     assert log.widths_m[0] == pytest.approx(0.48, abs=0.005) and len(log.widths_m) >= 3
-    assert 0.55 <= log.widths_m[-1] <= 0.60 + FlingConfig().stretch_step_m + 1e-9
+    taut_width = log.widths_m[len(log.sags_m) - 1]  # the last measured; then the pull past taut
+    assert 0.55 <= taut_width <= 0.60 + FlingConfig().stretch_step_m + 1e-9
+    assert log.widths_m[-1] == pytest.approx(taut_width + FlingConfig().past_taut_m)
     assert ("open", "left") in be.log and ("open", "right") in be.log
     assert not any(be.holding.values())
     assert np.allclose(be.q, dual_arm.q_home_rad, atol=1e-6)  # retreated to where it began
