@@ -36,10 +36,10 @@ from sim.proxy import ProxyGripper, move_together
 STATES = ("flat", "crumpled", "mild", "tucked_sleeve")
 # Bumped (per garment kind) whenever that kind's generation changes, so stale cached states miss.
 # v4 (T-shirt only): crumple attempts restart from flat and lift higher; generation in a fresh
-# process. v5 (T-shirt): softer self-contact (sim.world.default_cloth_params), so every state moved.
+# process. (A v5 with a softer T-shirt self-contact was tried and reverted; v4 states are valid again.)
 # The towel's generation is unchanged (and was already reproducible), so its key is too.
 # The random stream stays seeded by _RNG_STREAM so a change keeps the draws it does not touch.
-_GENERATOR_VERSION = MappingProxyType({"towel": 3, "tshirt": 5})
+_GENERATOR_VERSION = MappingProxyType({"towel": 3, "tshirt": 4})
 _RNG_STREAM = 1
 
 

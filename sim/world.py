@@ -34,16 +34,13 @@ from sim.pinch import pinched_nodes
 def default_cloth_params(spec: GarmentSpec) -> ClothParams:
     """T-shirts get self-collision (sleeves tuck under the body); towels do not need it.
 
-    The T-shirt's self-contact is softened (margin 0.1 x edge, repulsion 0.1 instead of pybullet's
-    0.5): a crumpled pile always holds a few layers threaded through each other (vertex-face
-    contact misses edge-edge crossings on the 3.3 cm mesh), and at 6 mm / 0.5 the contact at those
-    threads fed energy into the pile, which then crawled across the table with nothing touching it
-    (crumpled seeds 1, 20, 31 of generator v4: 35, 46 and 221 cm in 4 s of rest; 0.5, 1.2, 5.0 cm
-    with these settings) until it slid off the table edge (the fold_tshirt seed 0 "fall-through").
+    A softer T-shirt self-contact (4 mm margin, repulsion 0.1; commit 0a96389) cut a resting
+    pile's crawl ~10x but was reverted: 3 of 42 crumpled seeds then fell through the table during
+    generation (v4 at 6 mm / 0.5: 1 of 50) and a tucked-sleeve state missed its coverage target.
+    The crawl is handled by ``WorldConfig.untouched_rest_s`` instead.
     """
     if isinstance(spec, TShirtSpec):
-        return ClothParams(self_collision=True, collision_margin_m=min(0.004, 0.1 * spec.edge_m),
-                           repulsion_stiffness=0.1)
+        return ClothParams(self_collision=True, collision_margin_m=min(0.006, 0.25 * spec.edge_m))
     return ClothParams()
 
 
@@ -72,8 +69,8 @@ class WorldConfig:
     # once it has been left alone this long (since a release, a restored state or scripted proxy
     # steps) it counts as at rest even if its nodes still move. A crumpled T-shirt never gets below
     # settle_speed_m_s: layers threaded through each other (sim.tangles) keep its self-contact
-    # jittering, and the untouched pile crawled across the table (v5 crumpled seeds 1 and 2 left
-    # the camera's view during missed-grasp attempts in fold_tshirt). None: speed decides alone.
+    # jittering, and the untouched pile crawled across the table (fold_tshirt seed 0: 0.5 m in
+    # 1.2 s during an approach, over the table's front edge). None: speed decides alone.
     # The towel (no self-contact) does come to rest, so it keeps the speed test only.
     untouched_rest_s: float | None = 2.0
     # Stacked layers landing on the table dent it for a few steps; deeper than this is a failure.
