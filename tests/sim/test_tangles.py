@@ -49,19 +49,23 @@ def test_mesh_edges_are_unique_and_bad_input_raises():
 @pytest.mark.slow
 def test_an_untouched_threaded_pile_is_at_rest_after_untouched_rest_s():
     # The failure: with nothing touching it, a threaded pile's self-contact never lets its nodes
-    # drop below the settle speed, so physics ran on and the pile crawled (fold_tshirt seed 0: off
-    # the table edge during an approach; seeds 1, 2: out of the camera's view during missed grasps).
+    # drop below the settle speed, so physics ran on and the pile crawled (fold_tshirt seed 0: the
+    # shirt slid 0.5 m in 1.2 s during an approach, over the table's front edge, and hung down).
     nodes = np.load(THREADED_PILE)
     with PybulletWorld(WorldConfig(garment=TShirtSpec())) as w:
         w.set_cloth_state(nodes)
-        start, steps0 = w.cloth_nodes_m(), w.n_physics_steps
-        w.hold(3.0, until_settled=False)
+        steps0 = w.n_physics_steps
+        w.hold(w.config.untouched_rest_s + 0.1, until_settled=False)
+        while w.step():
+            pass
+        assert w.cloth_settled
+        at_rest = w.cloth_nodes_m()
+        w.hold(1.0, until_settled=False)
         while w.step():
             pass
         stepped_s = (w.n_physics_steps - steps0) * w.physics_dt_s
-        assert w.cloth_settled
         assert stepped_s <= w.config.untouched_rest_s + w.control_period_s, "physics went on after the rest time"
-        assert np.linalg.norm((w.cloth_nodes_m().mean(axis=0) - start.mean(axis=0))[:2]) < 0.03
+        np.testing.assert_array_equal(w.cloth_nodes_m(), at_rest)
 
 
 def test_untouched_rest_must_be_positive():
