@@ -437,7 +437,8 @@ class PybulletWorld:
 def stability_problem(nodes_m: np.ndarray, table_half_extent_m=(1.0, 0.8), table_z_m: float = 0.0,
                       max_sink_m: float = 0.01) -> str:
     """Why the cloth counts as broken, or '' when it is fine: non-finite nodes, nodes flung far off
-    (explosion), or nodes more than ``max_sink_m`` below the table top (fall-through)."""
+    (explosion), nodes over the table more than ``max_sink_m`` below its top (fall-through), or
+    most of the cloth below the top beside the table (fell off)."""
     if not np.all(np.isfinite(nodes_m)):
         return "non-finite node positions (explosion)"
     reach = max(table_half_extent_m) + 1.0
@@ -447,4 +448,10 @@ def stability_problem(nodes_m: np.ndarray, table_half_extent_m=(1.0, 0.8), table
     inside = (np.abs(nodes_m[:, 0]) < table_half_extent_m[0]) & (np.abs(nodes_m[:, 1]) < table_half_extent_m[1])
     if np.any(inside & (nodes_m[:, 2] < table_z_m - max_sink_m)):
         return f"nodes {-(low - table_z_m) * 100:.1f} cm below the table top (fall-through)"
+    # Beside the table nothing holds the cloth up; once most of it hangs below the top it is
+    # falling off (fold_tshirt seed 0 shot off the table's end after a release and fell 4 m
+    # while the episode only saw an empty camera mask).
+    median = float(np.median(nodes_m[:, 2]))
+    if median < table_z_m - max_sink_m:
+        return f"cloth fell off the table (median node {-(median - table_z_m) * 100:.1f} cm below the table top)"
     return ""

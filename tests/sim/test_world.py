@@ -163,6 +163,14 @@ def test_stability_problem_flags_nan_far_and_sunk_nodes():
     assert "fall-through" in stability_problem(np.array([[0, 0, 0], [0.1, 0, -0.2]]))
 
 
+def test_stability_problem_flags_cloth_fallen_beside_the_table_but_not_an_overhang():
+    beside = np.array([[1.2, 0.0, z] for z in (-0.5, -0.6, -0.7, 0.0)])
+    assert "fell off the table" in stability_problem(beside, table_half_extent_m=(1.0, 0.8))
+    # A third of the cloth hanging over the table's edge is not a failure.
+    overhang = np.array([[0.9, 0.0, 0.0], [0.95, 0.0, 0.0], [1.1, 0.0, -0.3]])
+    assert stability_problem(overhang, table_half_extent_m=(1.0, 0.8)) == ""
+
+
 @pytest.mark.slow
 def test_grasp_lift_place_moves_the_grasped_node_within_3cm(world):
     arms = ScriptedArms(world)
