@@ -92,6 +92,19 @@ def _parse_overrides(pairs: list[str], what: str) -> dict:
     return out
 
 
+def _keep_nodes_before(backend, method: str, when) -> list:
+    """Wrap ``backend.<method>`` so each call for which ``when(*args)`` holds first appends the
+    cloth's nodes to the returned list."""
+    kept, original = [], getattr(backend, method)
+
+    def wrapped(*args, **kwargs):
+        if when(*args, **kwargs):
+            kept.append(backend.cloth_nodes_m())
+        return original(*args, **kwargs)
+    setattr(backend, method, wrapped)
+    return kept
+
+
 def _services_keeping_nodes(folder: Path, fold_config: FoldConfig):
     base = default_services()
     defaults = default_skill_leaves()
@@ -100,34 +113,15 @@ def _services_keeping_nodes(folder: Path, fold_config: FoldConfig):
     def cell(options, perception):
         c = base.cell(options, perception)
         # Instrumentation only: the world's own methods, wrapped on this instance to record nodes.
-        close, capture, before = c.close, c.backend.capture, []
-
-        def capture_and_keep(camera="overhead"):
-            # Every observation (one before each fold step, one at the end): the nodes it saw.
-            if camera == "overhead":
-                before.append(c.backend.cloth_nodes_m())
-            return capture(camera)
-        c.backend.capture = capture_and_keep
-        opened = []
-        open_gripper = c.backend.open_gripper
-
-        def open_and_keep(arm):
-            # Nodes at each release (the first arm of a two-arm release): how the fold laid the cloth
-            # down, before the release and the retreat could move it.
-            if c.backend.is_holding(arm):
-                opened.append(c.backend.cloth_nodes_m())
-            return open_gripper(arm)
-        c.backend.open_gripper = open_and_keep
-        moves = []
-        execute = c.backend.execute
-
-        def execute_and_keep(trajectory):
-            moves.append(c.backend.cloth_nodes_m())
-            return execute(trajectory)
-        c.backend.execute = execute_and_keep
+        close, w = c.close, c.backend
+        # Every overhead observation (one before each fold step, one at the end): the nodes it saw.
+        before = _keep_nodes_before(w, "capture", lambda camera="overhead": camera == "overhead")
+        # Each release (the first arm of a two-arm release): how the fold laid the cloth down,
+        # before the release and the retreat could move it.
+        opened = _keep_nodes_before(w, "open_gripper", lambda arm: w.is_holding(arm))
+        moves = _keep_nodes_before(w, "execute", lambda *args, **kwargs: True)
 
         def close_and_keep():
-            w = c.backend
             g = w.garment
             np.savez(folder / "nodes.npz", nodes=w.cloth_nodes_m(), flat=w.flat_nodes_m(),
                      keypoint_names=np.array(list(g.keypoints)), keypoint_nodes=np.array(list(g.keypoints.values())),

@@ -120,6 +120,20 @@ class GarmentMesh:
         return path
 
 
+def mesh_edges(triangles: np.ndarray, return_counts: bool = False):
+    """Unique undirected edges (E, 2) of a triangle mesh, smaller index first; with
+    ``return_counts`` also how many triangles share each (1 on the boundary)."""
+    t = np.asarray(triangles, dtype=int).reshape(-1, 3)
+    e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    return np.unique(e, axis=0, return_counts=return_counts)
+
+
+def boundary_nodes(triangles: np.ndarray) -> np.ndarray:
+    """Indices of the nodes on the mesh's outline (on an edge only one triangle has)."""
+    edges, counts = mesh_edges(triangles, return_counts=True)
+    return np.unique(edges[counts == 1])
+
+
 def _triangle_areas(v: np.ndarray, t: np.ndarray) -> np.ndarray:
     a, b, c = v[t[:, 0], :2], v[t[:, 1], :2], v[t[:, 2], :2]
     return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))

@@ -30,7 +30,7 @@ import numpy as np
 
 from kinematics.errors import ConfigError
 from sim.errors import SimError, UnknownName
-from sim.garments import TShirtSpec
+from sim.garments import TShirtSpec, boundary_nodes
 from sim.proxy import ProxyGripper, move_together
 
 STATES = ("flat", "crumpled", "mild", "tucked_sleeve")
@@ -197,7 +197,7 @@ class StateGenerator:
         for _ in range(self.config.max_attempts):
             self._flat(world, rng)
             mesh = world.garment
-            edge = _boundary_nodes(mesh.triangles)
+            edge = boundary_nodes(mesh.triangles)
             nodes = world.cloth_nodes_m()
             node = int(rng.choice(edge))
             centre = nodes[:, :2].mean(axis=0)
@@ -260,11 +260,6 @@ class StateGenerator:
             body.remove()
             sleeve.remove()
 
-
-def _boundary_nodes(triangles: np.ndarray) -> np.ndarray:
-    edges = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1)
-    uniq, counts = np.unique(edges, axis=0, return_counts=True)
-    return np.unique(uniq[counts == 1])
 
 
 class StateCache:

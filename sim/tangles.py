@@ -13,13 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from kinematics.errors import ConfigError
-
-
-def mesh_edges(triangles: np.ndarray) -> np.ndarray:
-    """Unique undirected edges (E, 2) of a triangle mesh, smaller index first."""
-    t = np.asarray(triangles, dtype=int).reshape(-1, 3)
-    e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
-    return np.unique(e, axis=0)
+from sim.garments import mesh_edges
 
 
 def segment_hits_triangles(p: np.ndarray, q: np.ndarray, corners: np.ndarray) -> np.ndarray:

@@ -172,9 +172,9 @@ class FlingPlan:
 
 
 def _pickup(motion: MotionPlanner, inputs: SkillInputs, grasp: dict, width0: float, phi_rad: float,
-            cfg: FlingConfig) -> tuple[list, np.ndarray]:
-    """Approach, grasp, lift and move to the fling line with the wrists at ``phi_rad``; returns the
-    phases and the joints they end at. Raises if any part is unreachable or refused."""
+            cfg: FlingConfig) -> list:
+    """Approach, grasp, lift and move to the fling line with the wrists at ``phi_rad``, as phases.
+    Raises if any part, or the swing that would follow, is unreachable or refused."""
     da = motion.dual_arm
     poses = {arm: Pose(pt, da.grasp_rotation(arm, phi_rad)) for arm, (_, pt) in grasp.items()}
     got = approach_and_grasp(motion, inputs.q_start_rad, poses, cfg.grasp)
@@ -193,7 +193,7 @@ def _pickup(motion: MotionPlanner, inputs: SkillInputs, grasp: dict, width0: flo
         CheckHolding(_ARMS),
         move(motion, q_lift, [q_stretch], "to fling line"),
     ]
-    return phases, q_stretch
+    return phases
 
 
 def plan_fling(motion: MotionPlanner, inputs: SkillInputs, cfg: FlingConfig = FlingConfig(),
@@ -219,7 +219,7 @@ def plan_fling(motion: MotionPlanner, inputs: SkillInputs, cfg: FlingConfig = Fl
     for tilt in (0.0, *tilts):
         try:
             # Negative phi turns each tool axis toward its own base's +x, i.e. toward the other arm.
-            pickup, _ = _pickup(motion, inputs, grasp, width0, params.wrist_rad - tilt, cfg)
+            pickup = _pickup(motion, inputs, grasp, width0, params.wrist_rad - tilt, cfg)
             break
         except (UnreachablePose, TrajectoryRefused, ClearanceRefused) as e:
             first_error = first_error or e

@@ -16,6 +16,7 @@ from skills.geometry import assign_arms, grasp_point_m, place_point_m
 from skills.motion import MotionPlanner
 from skills.params import FoldParams
 from skills.phases import CheckHolding
+from skills.pick_place import choose_arm
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,6 @@ def fold_arc_m(pick_m: np.ndarray, place_m: np.ndarray, cfg: FoldConfig = FoldCo
 def _one_arm(motion: MotionPlanner, inputs: SkillInputs, pick_m: np.ndarray, place_m: np.ndarray,
              rot: dict) -> dict[str, int]:
     """The arm that reaches a one-arm fold's pick and place better (as pick & place chooses)."""
-    from skills.pick_place import choose_arm
     places = {arm: Pose(place_m, rot[arm]) for arm in ARMS}
     return {choose_arm(motion, pick_m, places, rot, inputs.q_start_rad): 0}
 

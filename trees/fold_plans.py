@@ -105,10 +105,11 @@ class FoldStep:
 def tshirt_steps(config: TshirtFoldConfig) -> tuple[FoldStep, ...]:
     """The paper's order: left sleeve, right sleeve, then shoulders onto the waist.
 
-    Sleeves go over as one-arm folds unless ``config.sleeve_skill`` is "pick_place". Carried by pick & place (a straight line 8 cm
-    up), the first sleeve of the flat T-shirt, seed 0, landed 6.4 cm (mean node distance) from
-    the judge's ideal, 3.4 cm of it sideways, and pulled the body 1.1 cm; on the fold's arc
-    1.8 cm, body 0.1 cm (the whole fold: judge 3.38 cm, area 0.87 -> 2.73 cm, 0.92)."""
+    Sleeves go over as one-arm folds unless ``config.sleeve_skill`` is "pick_place". Carried by
+    pick & place (a straight line 8 cm up), the first sleeve of the flat T-shirt, seed 0, landed
+    6.4 cm (mean node distance) from the judge's ideal, 3.4 cm of it sideways, and pulled the body
+    1.1 cm; on the fold's arc 1.8 cm, body 0.1 cm (the whole fold: judge 3.38 cm, area 0.87 ->
+    2.73 cm, 0.92)."""
     skill = config.sleeve_skill
     sleeve = tshirt_sleeve_fold if skill == "fold" else tshirt_sleeve
     return (FoldStep("left sleeve", skill, lambda kp: sleeve(kp, "left", config)),

@@ -36,3 +36,23 @@ def test_a_slid_layer_shows_as_its_offset():
     carried_layers = [l for name, l in layers.items() if name[0] == "c"]
     gap = np.mean([l.across_first_m for l in stay_layers]) - np.mean([l.across_first_m for l in carried_layers])
     assert abs(gap) == pytest.approx(0.03, abs=0.003)
+
+
+def test_keep_nodes_before_records_only_the_calls_it_is_asked_to_and_passes_results_through():
+    from benchmarks.fold_quality import _keep_nodes_before
+
+    class Backend:
+        def __init__(self):
+            self.z = 0.0
+
+        def cloth_nodes_m(self):
+            return np.full((2, 3), self.z)
+
+        def capture(self, camera="overhead"):
+            self.z += 1.0  # the recorded nodes must be the ones from before the call
+            return camera
+
+    b = Backend()
+    kept = _keep_nodes_before(b, "capture", lambda camera="overhead": camera == "overhead")
+    assert b.capture() == "overhead" and b.capture("front") == "front" and b.capture(camera="overhead") == "overhead"
+    assert [float(n[0, 0]) for n in kept] == [0.0, 2.0]

@@ -5,7 +5,8 @@ import pytest
 
 from kinematics.errors import ConfigError
 from sim.garments import TShirtSpec
-from sim.tangles import mesh_edges, thread_report
+from sim.garments import boundary_nodes, mesh_edges
+from sim.tangles import thread_report
 from sim.world import PybulletWorld, WorldConfig
 
 # A crumpled T-shirt made by generator v4 (seed 1, 6 mm / 0.5 self-contact): 12 of its stretched
@@ -71,3 +72,12 @@ def test_an_untouched_threaded_pile_is_at_rest_after_untouched_rest_s():
 def test_untouched_rest_must_be_positive():
     with pytest.raises(ConfigError, match="untouched_rest_s"):
         WorldConfig(garment=TShirtSpec(), untouched_rest_s=0.0)
+
+
+def test_boundary_nodes_leave_out_the_inner_node_of_a_grid():
+    # 3 x 3 nodes, row-major; node 4 is the only one inside.
+    tris = np.array([[r * 3 + c, r * 3 + c + 1, r * 3 + c + 4] for r in range(2) for c in range(2)]
+                    + [[r * 3 + c, r * 3 + c + 4, r * 3 + c + 3] for r in range(2) for c in range(2)])
+    edges, counts = mesh_edges(tris, return_counts=True)
+    assert len(edges) == 16 and counts.max() == 2
+    assert boundary_nodes(tris).tolist() == [0, 1, 2, 3, 5, 6, 7, 8]
