@@ -98,7 +98,9 @@ def _below_fraction(nodes, lower, upper, radius_m=0.02):
 @pytest.mark.slow
 def test_tucked_sleeve_lies_under_the_body():
     with PybulletWorld(WorldConfig(garment=TShirtSpec())) as w:
-        nodes, cov = StateGenerator().generate(w, "tucked_sleeve", 1)
+        # In a fresh process, as the executive's states are: in this one the self-colliding result
+        # depends on what the tests before it simulated (it failed after tests/sim/test_tangles.py).
+        nodes, cov = StateGenerator().generate_fresh(w, "tucked_sleeve", 1)
         assert cov >= 0.75
         assert stability_problem(nodes) == ""
         flat = w.flat_nodes_m()
