@@ -10,6 +10,13 @@ loop, the unfold tree's rules: observe, Eq. 3 / Eq. 4 primitive choice
 candidates; after a failed attempt (refused plan or missed grasp) the next untried candidate is
 used without a new draw; only attempts whose skill moved the arms count as actions, and at most
 ``5 x --actions`` attempts are made. One JSON file per trial in ``--out``: rerunning resumes.
+(Its actor runs candidates with the skills' own settings: pick & place lifts 0.18 m there.)
+
+``--pp-lift``: the coverage one pick & place changes by, per carry height. For each towel seed of
+``--init`` (default mild: a towel with a corner or an edge folded over or under), a fresh world
+restores the state, the keypoint detector (``--keypoint-weights``, else the heuristic) and the
+geometric policy give the best pick & place candidate as the unfold tree would, and it is run
+once per ``--lifts`` value; mesh coverage (simulator ground truth) before and after settling.
 """
 from __future__ import annotations
 
@@ -212,11 +219,56 @@ def latency(args) -> int:
     return 0
 
 
+def pp_lift(args) -> int:
+    import py_trees
+
+    from benchmarks.skills import make_rig, observe, run_leaf
+    from executive.weights import perception_for
+    from perception.grasping.geometric import GeometricGraspPolicy
+    from perception.keypoints.ordering import missing_towel_corner
+    from sim.states import InitialStates
+    from skills.pick_place import PickPlace
+    from trees.grasps import CandidateParamsConfig, to_skill_params
+
+    detector = perception_for(args.keypoint_weights, None).detector
+    policy = GeometricGraspPolicy()
+    deltas: dict[tuple[str, float], list[float]] = {}
+    for seed in range(args.seed_base, args.seed_base + args.seeds):
+        for lift in args.lifts:
+            rig = make_rig("towel")
+            try:
+                InitialStates().apply(rig.world, args.init, seed)
+                before = rig.world.mesh_coverage()
+                frame, mask = observe(rig.world)
+                keypoints = detector.detect(frame, mask, "towel")
+                kind = "missing-corner pull" if missing_towel_corner(keypoints) is not None else "outward pull"
+                best = policy.candidates(frame, mask, "pick_place", keypoints, k=1)[0]
+                py_trees.blackboard.Blackboard.set("/params/pp", to_skill_params(best, CandidateParamsConfig(lift)))
+                status, result, wall_s = run_leaf(PickPlace("pick_place", "/params/pp"), rig)
+                rig.world.settle(2.0)
+                after = rig.world.mesh_coverage()
+            finally:
+                rig.close()
+            deltas.setdefault((kind, lift), []).append(after - before)
+            print(f"towel {args.init} seed {seed:4d} {kind:19s} lift {lift:.2f} m: coverage {before:.3f} -> "
+                  f"{after:.3f} ({after - before:+.3f}){'' if result.success else ' FAILED ' + result.reason[:60]} "
+                  f"({wall_s:.1f} s)", flush=True)
+    print("\n| pull | lift (m) | n | mean delta | min | max |\n|---|---|---|---|---|---|")
+    for (kind, lift), ds in sorted(deltas.items()):
+        print(f"| {kind} | {lift:.2f} | {len(ds)} | {np.mean(ds):+.3f} | {min(ds):+.3f} | {max(ds):+.3f} |")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.grasp_policy", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--latency", action="store_true")
     p.add_argument("--compare", action="store_true")
+    p.add_argument("--pp-lift", action="store_true")
+    p.add_argument("--lifts", type=float, nargs="+", default=[0.18, 0.05])
+    p.add_argument("--init", default="mild")
+    p.add_argument("--seed-base", type=int, default=0)
+    p.add_argument("--keypoint-weights", type=Path, default=None)
     p.add_argument("--weights", type=Path, default=Path("perception/weights/grasp_value.pt"))
     p.add_argument("--policies", nargs="+", choices=POLICIES, default=list(POLICIES))
     p.add_argument("--fabrics", nargs="+", choices=("towel", "tshirt"), default=["towel", "tshirt"])
@@ -227,13 +279,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", type=Path, default=Path("runs/grasp_policy_compare"))
     args = p.parse_args(argv)
-    if not (args.latency or args.compare):
-        p.error("choose --latency and/or --compare")
+    if not (args.latency or args.compare or args.pp_lift):
+        p.error("choose --latency, --compare and/or --pp-lift")
     rc = 0
     if args.latency:
         rc |= latency(args)
     if args.compare:
         rc |= compare(args)
+    if args.pp_lift:
+        rc |= pp_lift(args)
     return rc
 
 

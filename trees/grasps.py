@@ -3,12 +3,12 @@ chosen primitive, turn a candidate into the skill's parameters, fall back to the
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import py_trees
 from py_trees.common import Access, Status
 
-from kinematics.errors import FabricFoldError
+from kinematics.errors import ConfigError, FabricFoldError
 from perception.grasping.base import GraspAction, GraspPolicy
 from skills.params import LineGraspParams, PickPlaceParams
 from trees.episode import AttemptSpec
@@ -22,8 +22,28 @@ class GraspConversionError(FabricFoldError, ValueError):
     """A grasp candidate cannot be expressed as its skill's parameters."""
 
 
-def to_skill_params(action: GraspAction):
-    """GraspAction (C, theta, omega, phi) -> the skills.params type of its primitive."""
+@dataclass(frozen=True)
+class CandidateParamsConfig:
+    """How the unfold loop turns a grasp candidate into skill parameters.
+
+    ``pick_place_lift_m``: an unfold pick & place carries its point this high above the place
+    height (None: the skill's own 0.18 m). Lifted 0.18 m, the pulled part of a towel hangs, drags
+    the rest and lands with its corner turned under: the geometric policy's best pull on mild
+    towel seeds 0-3 lost 0.030-0.059 coverage at 0.18 m and -0.004..+0.004 at 0.05 m; its
+    missing-corner pull on mild seeds 4, 6, 8 went -0.245/+0.018/-0.133 at 0.18 m and
+    -0.010/+0.057/0.000 at 0.05 m (``benchmarks.grasp_policy --pp-lift``)."""
+
+    pick_place_lift_m: float | None = 0.05
+
+    def __post_init__(self):
+        v = self.pick_place_lift_m
+        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ConfigError(f"pick_place_lift_m must be positive (or None for the skill's own), got {v!r}")
+
+
+def to_skill_params(action: GraspAction, config: CandidateParamsConfig | None = None):
+    """GraspAction (C, theta, omega, phi) -> the skills.params type of its primitive; ``config``
+    None keeps the skill's own settings (data collection and the skill benchmarks)."""
     center = (float(action.center_px[0]), float(action.center_px[1]))
     if action.primitive in ("fling", "pick_drag"):
         return LineGraspParams(center_px=center, angle_rad=float(action.angle_rad),
@@ -33,7 +53,13 @@ def to_skill_params(action: GraspAction):
         raise GraspConversionError(f"pick_place candidate at {center} has no place distance (width_px)")
     place = (center[0] + action.width_px * math.cos(action.angle_rad),
              center[1] + action.width_px * math.sin(action.angle_rad))
-    return PickPlaceParams(pick_px=center, place_px=place, wrist_rad=float(action.wrist_rad))
+    lift = None if config is None else config.pick_place_lift_m
+    return PickPlaceParams(pick_px=center, place_px=place, wrist_rad=float(action.wrist_rad), lift_m=lift)
+
+
+def _grasp_key(params):
+    """Parameters compared for "the same grasp": a pick & place's lift does not make it another."""
+    return replace(params, lift_m=None) if isinstance(params, PickPlaceParams) else params
 
 
 def _same_grasp(params, other, cfg) -> bool:
@@ -63,7 +89,7 @@ def unproductive_params(log, coverage_now: float | None, primitive: str, cfg) ->
 
 def _params_or_none(action: GraspAction):
     try:
-        return to_skill_params(action)
+        return _grasp_key(to_skill_params(action))
     except FabricFoldError:
         return None
 
@@ -131,8 +157,8 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         if wrong:
             raise FabricFoldError(f"grasp policy {getattr(self.policy, 'name', self.policy)!r} returned "
                                   f"{wrong} candidates when asked for {primitive!r}")
-        refused = {params for p, params in (self.bb.get(REFUSED_KEY) if self.bb.exists(REFUSED_KEY) else ())
-                   if p == primitive}
+        refused = {_grasp_key(params) for p, params in (self.bb.get(REFUSED_KEY) if self.bb.exists(REFUSED_KEY)
+                                                        else ()) if p == primitive}
         untried = [a for a in proposed if _params_or_none(a) not in refused]
         untried = self._demote_repeats(untried, primitive)
         fresh, invalid = filter_valid(self.validity, frame, mask, untried, self.k)
@@ -177,8 +203,9 @@ class UseCandidate(py_trees.behaviour.Behaviour):
     """Takes the next untried candidate, writes its parameters to the skill's key and the attempt
     spec; FAILURE with a reason when none is left."""
 
-    def __init__(self, name: str):
+    def __init__(self, name: str, params_config: CandidateParamsConfig | None = None):
         super().__init__(name=name)
+        self.params_config = params_config or CandidateParamsConfig()
         self.bb = self.attach_blackboard_client(name=name)
         for key in (CANDIDATES_KEY, PRIMITIVE_KEY, SKIPPED_KEY, INVALID_KEY):
             self.bb.register_key(key, access=Access.READ)
@@ -202,7 +229,7 @@ class UseCandidate(py_trees.behaviour.Behaviour):
             return Status.FAILURE
         self.bb.set(CANDIDATE_INDEX_KEY, index + 1)
         try:
-            params = to_skill_params(candidates[index])
+            params = to_skill_params(candidates[index], self.params_config)
         except FabricFoldError as e:
             self.bb.set(FAILURE_REASON_KEY, str(e))
             self.feedback_message = str(e)

@@ -50,7 +50,7 @@ def build_unfold(fabric: str, leaves: SkillLeaves, perception: PerceptionKit, co
 
     attempt = Seq(name="unfold attempt", memory=True, children=[
         ClearAttempt(name="clear attempt"),
-        UseCandidate(name="use next candidate"),
+        UseCandidate(name="use next candidate", params_config=config.candidate_params),
         primitive_switch("run chosen primitive", leaves)])
     action = Seq(name="unfold action", memory=True, children=[
         BudgetGuard(name="action budget", max_actions=config.max_actions,
@@ -70,5 +70,5 @@ def build_unfold(fabric: str, leaves: SkillLeaves, perception: PerceptionKit, co
         observe("observe (initial)"),
         Sel(name="unfold until ready", memory=False, children=[
             Unfolded(name=f"unfolded? (coverage > {config.policy.s2}, keypoints)", s2=config.policy.s2,
-                     needed=config.keypoints_needed(fabric)),
+                     needed=config.keypoints_needed(fabric), flat=config.flat_gate),
             py_trees.decorators.Repeat(name="unfold actions", child=action, num_success=-1)])])

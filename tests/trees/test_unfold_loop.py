@@ -4,7 +4,10 @@ import pytest
 from py_trees.common import Status
 
 from fakes import (FakeBackend, FakeCoverage, FakeGraspPolicy, FakeWorld, fake_leaves, fake_perception, flat_tshirt_uv,
-                   run_tree)
+                   flat_towel_uv, run_tree)
+from kinematics.errors import ConfigError
+from trees.gate import PAPER_GATE, FlatGateConfig
+from trees.grasps import CandidateParamsConfig
 from trees.config import PrimitivePolicyConfig, TreeConfig, UnfoldConfig, tshirt_same_side_pairs
 from trees.builtin import fold_towel, fold_tshirt, unfold
 from trees.keys import ACTION_LOG_KEY, ACTIONS_KEY, FAILURE_REASON_KEY, PRIMITIVE_KEY
@@ -274,3 +277,66 @@ def test_every_node_has_a_unique_explicit_name(factory, fabric):
     assert len(names) == len(set(names)), sorted(n for n in names if names.count(n) > 1)
     assert not [n for n in names if ":" in n]  # Graphviz would read "a:b" as node a, port b
     assert not any("-" in n and len(n) > 30 and n.count("-") >= 4 for n in names)  # no UUID names
+
+
+# ---- the towel's flat gate and the unfold pick & place lift (fourth session) ----
+
+def _towel(coverage, **kw):
+    return FakeWorld(fabric="towel", coverage=coverage, uv=flat_towel_uv(), **kw)
+
+
+def test_towel_gate_needs_the_flat_bar_by_default():
+    # 0.82 is above S2 with every corner detected: the paper's gate passes, ours acts on.
+    world = _towel(0.82, gain={"fling": 0.0, "pick_place": 0.02, "pick_drag": 0.0})
+    root = build(world, seed=0)
+    run_tree(root, world)
+    assert root.status == Status.SUCCESS
+    assert len(world.calls) == 2  # 0.82 -> 0.84 -> 0.86 >= 0.85
+    assert world.coverage == pytest.approx(0.86)
+
+
+def test_paper_gate_is_available_by_config():
+    world = _towel(0.82)
+    root = build(world, flat_gate=PAPER_GATE)
+    run_tree(root, world)
+    assert root.status == Status.SUCCESS and world.calls == []
+
+
+def test_flat_bar_is_per_fabric():
+    world = FakeWorld(coverage=0.82)  # the T-shirt keeps the paper's gate
+    run_tree(build(world), world)
+    assert world.calls == []
+    world2 = FakeWorld(coverage=0.82)
+    run_tree(build(world2, flat_gate=FlatGateConfig({"tshirt": 0.9}), max_actions=1), world2)
+    assert len(world2.calls) == 1
+
+
+def test_flat_gate_config_rejects_bad_values():
+    with pytest.raises(ConfigError, match="unknown fabrics"):
+        FlatGateConfig({"sock": 0.9})
+    with pytest.raises(ConfigError, match=r"\[0, 1\]"):
+        FlatGateConfig({"towel": 1.5})
+    with pytest.raises(ConfigError, match="pick_place_lift_m"):
+        CandidateParamsConfig(pick_place_lift_m=0.0)
+
+
+def test_unfold_pick_place_is_carried_low():
+    world = _towel(0.7, gain={"fling": 0.0, "pick_place": 0.2, "pick_drag": 0.0})
+    root = build(world, FakeGraspPolicy(), seed=1, primitive_fallbacks={})
+    run_tree(root, world)
+    pp = [p for _, skill, p in world.calls if skill == "pick_place"]
+    assert pp and all(p.lift_m == pytest.approx(0.05) for p in pp)
+    world2 = _towel(0.7, gain={"fling": 0.0, "pick_place": 0.2, "pick_drag": 0.0})
+    run_tree(build(world2, seed=1, candidate_params=CandidateParamsConfig(None)), world2)
+    assert all(p.lift_m is None for _, skill, p in world2.calls if skill == "pick_place")
+
+
+def test_a_refused_low_pick_place_is_not_proposed_again():
+    # The refusal memory compares grasps whatever their lift.
+    world = _towel(0.82)
+    world.script("pick_place", *["refused: clearance"] * 5)
+    root = build(world, primitive_fallbacks={})
+    run_tree(root, world)
+    assert root.status == Status.FAILURE
+    picks = [p.pick_px for _, skill, p in world.calls if skill == "pick_place"]
+    assert len(picks) == len(set(picks)) == 5
