@@ -1,16 +1,21 @@
 """The unfold gate: coverage above S2 and the needed keypoints detected (the paper's Fig. 4), and,
-our addition, a higher coverage bar for fabrics the fold needs flatter (the towel, by default)."""
+our addition, a higher coverage bar for fabrics the fold needs flatter (the towel, by default).
+Above that bar a towel whose one undetected corner the mask shows where the other three put it
+passes too: the fold step completes that corner the same way (``trees.recall``)."""
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
-from kinematics.errors import ConfigError
-from perception.keypoints.base import KEYPOINT_NAMES
-from trees.keys import OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY
+from kinematics.errors import ConfigError, FabricFoldError
+from perception.grasping.geometric import MaskGeometry
+from perception.keypoints.base import KEYPOINT_NAMES, KeypointSet
+from perception.keypoints.ordering import missing_towel_corner
+from trees.keys import OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY
 
 
 @dataclass(frozen=True)
@@ -23,6 +28,13 @@ class FlatGateConfig:
     while folds from a flat towel pass it 6/6."""
 
     min_coverage: dict[str, float] = field(default_factory=lambda: {"towel": 0.85})
+    # Above the bar, a towel's one undetected corner counts when the cloth reaches to within
+    # corner_tolerance_px of where the other three put it, measured along the ray from the mask
+    # centre (a corner turned under ends the cloth at the fold, short of it). The detector missed
+    # a corner of towels lying at 0.862 and 0.961 (seeds 1005, 1002, third session); each then
+    # spent its remaining actions on pulls.
+    infer_towel_corner: bool = True
+    corner_tolerance_px: float = 10.0
 
     def __post_init__(self):
         unknown = set(self.min_coverage) - set(KEYPOINT_NAMES)
@@ -33,11 +45,34 @@ class FlatGateConfig:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 1):
                 raise ConfigError(f"FlatGateConfig.min_coverage[{fabric!r}] must be in [0, 1], got {v!r}")
 
+        if not (isinstance(self.corner_tolerance_px, (int, float)) and math.isfinite(self.corner_tolerance_px)
+                and self.corner_tolerance_px >= 0):
+            raise ConfigError(f"corner_tolerance_px must be >= 0, got {self.corner_tolerance_px!r}")
+
     def bar_for(self, fabric: str | None) -> float | None:
         return self.min_coverage.get(fabric) if fabric is not None else None
 
 
 PAPER_GATE = FlatGateConfig(min_coverage={})
+
+
+def cloth_reaches_missing_corner(keypoints: KeypointSet, mask: np.ndarray, tolerance_px: float) -> str | None:
+    """The towel corner the detector missed (exactly one) when the mask reaches the parallelogram's
+    place for it: the farthest cloth pixel on the ray from the mask centre through that place
+    lies no more than ``tolerance_px`` short of it. None otherwise."""
+    lost = missing_towel_corner(keypoints)
+    if lost is None or mask is None or not np.asarray(mask).any():
+        return None
+    name, target = lost
+    geo = MaskGeometry(np.asarray(mask, dtype=bool))
+    d = target - geo.centroid
+    dist = float(np.linalg.norm(d))
+    if dist < 1e-6:
+        return None
+    far = geo.ray_extreme(geo.centroid, d / dist, 0.0)
+    if far is None:
+        return None
+    return name if float(np.linalg.norm(far - geo.centroid)) >= dist - tolerance_px else None
 
 
 def is_unfolded(coverage: float, detected: tuple[str, ...], s2: float, needed: tuple[str, ...],
@@ -55,6 +90,7 @@ class Unfolded(py_trees.behaviour.Behaviour):
         self.bb = self.attach_blackboard_client(name=name)
         self.bb.register_key(OBS_COVERAGE_KEY, access=Access.READ)
         self.bb.register_key(OBS_KEYPOINTS_KEY, access=Access.READ)
+        self.bb.register_key(OBS_MASK_KEY, access=Access.READ)
 
     def update(self) -> Status:
         if not (self.bb.exists(OBS_COVERAGE_KEY) and self.bb.exists(OBS_KEYPOINTS_KEY)):
@@ -65,7 +101,20 @@ class Unfolded(py_trees.behaviour.Behaviour):
         detected = keypoints.detected
         bar = self.flat.bar_for(getattr(keypoints, "fabric", None))
         missing = [k for k in self.needed if k not in detected]
+        inferred = self._inferred(keypoints, coverage, bar) if len(missing) == 1 else None
+        if inferred is not None and inferred == missing[0]:
+            detected = detected + (inferred,)
         self.feedback_message = f"coverage {coverage:.3f} vs S2 {self.s2}" + (
             f" and flat bar {bar}" if bar is not None else "") + (
-            f", missing {', '.join(missing)}" if missing else "")
+            f", missing {', '.join(missing)}" if missing else "") + (
+            f" ({inferred} reached by the cloth)" if inferred in missing else "")
         return Status.SUCCESS if is_unfolded(coverage, detected, self.s2, self.needed, bar) else Status.FAILURE
+
+    def _inferred(self, keypoints, coverage: float, bar: float | None) -> str | None:
+        if not (self.flat.infer_towel_corner and bar is not None and coverage >= bar and coverage > self.s2
+                and self.bb.exists(OBS_MASK_KEY)):
+            return None
+        try:
+            return cloth_reaches_missing_corner(keypoints, self.bb.get(OBS_MASK_KEY), self.flat.corner_tolerance_px)
+        except FabricFoldError:
+            return None

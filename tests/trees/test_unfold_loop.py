@@ -4,9 +4,9 @@ import pytest
 from py_trees.common import Status
 
 from fakes import (FakeBackend, FakeCoverage, FakeGraspPolicy, FakeWorld, fake_leaves, fake_perception, flat_tshirt_uv,
-                   flat_towel_uv, run_tree)
+                   flat_towel_uv, keypoint_set, run_tree)
 from kinematics.errors import ConfigError
-from trees.gate import PAPER_GATE, FlatGateConfig
+from trees.gate import PAPER_GATE, FlatGateConfig, cloth_reaches_missing_corner
 from trees.grasps import CandidateParamsConfig
 from trees.config import PrimitivePolicyConfig, TreeConfig, UnfoldConfig, tshirt_same_side_pairs
 from trees.builtin import fold_towel, fold_tshirt, unfold
@@ -340,3 +340,33 @@ def test_a_refused_low_pick_place_is_not_proposed_again():
     assert root.status == Status.FAILURE
     picks = [p.pick_px for _, skill, p in world.calls if skill == "pick_place"]
     assert len(picks) == len(set(picks)) == 5
+
+
+def _three_corners():
+    uv = flat_towel_uv()
+    del uv["corner3"]
+    return uv
+
+
+def test_towel_gate_takes_a_missed_corner_the_cloth_reaches():
+    world = FakeWorld(fabric="towel", coverage=0.86, uv=_three_corners())
+    run_tree(build(world), world)
+    assert world.calls == []
+    # Below the flat bar, or with the inference off, the corner must be detected.
+    world2 = FakeWorld(fabric="towel", coverage=0.84, uv=_three_corners(), gain={})
+    run_tree(build(world2, max_actions=2), world2)
+    assert len(world2.calls) == 2
+    world3 = FakeWorld(fabric="towel", coverage=0.9, uv=_three_corners(), gain={})
+    run_tree(build(world3, max_actions=2, flat_gate=FlatGateConfig(infer_towel_corner=False)), world3)
+    assert len(world3.calls) == 2
+
+
+def test_a_corner_turned_under_is_not_inferred():
+    kps = keypoint_set("towel", {"corner1": (100.0, 100.0), "corner2": (300.0, 100.0), "corner4": (100.0, 250.0)})
+    mask = np.zeros((480, 640), bool)
+    mask[100:251, 100:301] = True
+    assert cloth_reaches_missing_corner(kps, mask, 10.0) == "corner3"
+    u, v = np.meshgrid(np.arange(640), np.arange(480))
+    under = mask & ~((u - 300) + (v - 250) > -60)  # a 60 px triangle folded away at corner3
+    assert cloth_reaches_missing_corner(kps, under, 10.0) is None
+    assert cloth_reaches_missing_corner(kps, mask & ~((u - 300) + (v - 250) > -8), 10.0) == "corner3"
