@@ -102,6 +102,29 @@ class RepeatGuardConfig:
 
 
 @dataclass(frozen=True)
+class StallEscapeConfig:
+    """Our addition to Eq. 3 (``trees.policy.stalled``): when the last ``window`` executed unfold
+    actions were all quasi-static and together raised coverage by less than ``min_gain``, the next
+    action is a fling, for the fabrics named. With the 0.05 m pick & place a towel between S1 and
+    S2 crept (seed 2001: 0.671 -> 0.751 in 13 pulls) because Eq. 3 draws a fling there with only
+    P = S2 - C; the edge fling gained +0.11 on average from 0.5-0.65 (third session's trials)."""
+
+    enabled: bool = True
+    window: int = 3
+    min_gain: float = 0.03
+    fabrics: tuple[str, ...] = ("towel",)
+
+    def __post_init__(self):
+        if not isinstance(self.window, int) or isinstance(self.window, bool) or self.window < 1:
+            raise ConfigError(f"StallEscapeConfig.window must be a positive integer, got {self.window!r}")
+        if not (isinstance(self.min_gain, (int, float)) and math.isfinite(self.min_gain)):
+            raise ConfigError(f"StallEscapeConfig.min_gain must be a finite number, got {self.min_gain!r}")
+        unknown = [f for f in self.fabrics if f not in KEYPOINT_NAMES]
+        if unknown:
+            raise ConfigError(f"StallEscapeConfig.fabrics names unknown fabrics {unknown}")
+
+
+@dataclass(frozen=True)
 class UnfoldConfig:
     policy: PrimitivePolicyConfig = field(default_factory=PrimitivePolicyConfig)
     max_actions: int = 20  # the paper's failure bound, for the whole episode (unfold + fold)
@@ -112,6 +135,8 @@ class UnfoldConfig:
     candidate_oversample: int = 4
     validity: ActionValidityConfig = field(default_factory=ActionValidityConfig)
     repeat_guard: RepeatGuardConfig = field(default_factory=RepeatGuardConfig)
+    # Only in the "multi" policy: the baselines keep their fixed primitives.
+    stall_escape: StallEscapeConfig = field(default_factory=StallEscapeConfig)
     # When the drawn primitive has no valid grasp (a pile too small for two grasps 0.17 m apart),
     # try these instead, in order. Only in the "multi" policy: the baselines stay single-primitive.
     primitive_fallbacks: dict[str, tuple[str, ...]] = field(

@@ -10,6 +10,9 @@ Eq. 3, with C the coverage and a_d = fling, a_qs = quasi-static::
 Eq. 4: a_qs = pick & drag if K_ss and d_ss < d0, else pick & place. K_ss: both keypoints of a
 same-side pair are detected; d_ss their distance; d0 the same distance on the flat fabric.
 Distances are measured on the table plane (metres) so they do not depend on the camera height.
+
+Our addition (``StallEscapeConfig``, on by default for the towel): after ``window`` quasi-static
+actions in a row that together gained less than ``min_gain``, the next action is a fling.
 """
 from __future__ import annotations
 
@@ -23,8 +26,9 @@ from py_trees.common import Access, Status
 from kinematics.camera import PinholeCamera
 from kinematics.errors import FabricFoldError, PerceptionError
 from perception.keypoints.base import KeypointSet
-from trees.config import PrimitivePolicyConfig, SameSidePair
-from trees.keys import FAILURE_REASON_KEY, OBS_COVERAGE_KEY, OBS_FRAME_KEY, OBS_KEYPOINTS_KEY, PRIMITIVE_KEY
+from trees.config import PrimitivePolicyConfig, SameSidePair, StallEscapeConfig
+from trees.keys import (ACTION_LOG_KEY, FAILURE_REASON_KEY, OBS_COVERAGE_KEY, OBS_FRAME_KEY, OBS_KEYPOINTS_KEY,
+                        PRIMITIVE_KEY)
 
 DYNAMIC = "fling"
 QUASI_STATIC = "quasi_static"
@@ -96,6 +100,8 @@ class PrimitiveChoice:
     same_side: tuple[SameSideMeasure, ...] = ()
     # set when the chosen primitive had no valid grasp and this one was used instead
     fallback_from: str | None = None
+    # a fling chosen because the quasi-static actions stalled (StallEscapeConfig), not drawn
+    stall_escape: bool = False
 
 
 def choose_primitive(coverage: float, keypoints: KeypointSet | None, camera: PinholeCamera | None,
@@ -123,17 +129,30 @@ def choose_primitive(coverage: float, keypoints: KeypointSet | None, camera: Pin
     return PrimitiveChoice(primitive, float(coverage), p, None if side is None else side.side, measures)
 
 
+def stalled(log, coverage_now: float, config: StallEscapeConfig) -> bool:
+    """Whether the last ``config.window`` executed unfold actions were all quasi-static and raised
+    coverage (from the first one's start to ``coverage_now``) by less than ``config.min_gain``."""
+    runs = [r for r in log if r.executed and r.phase == "unfold" and r.coverage_before is not None]
+    if len(runs) < config.window:
+        return False
+    last = runs[-config.window:]
+    if any(r.primitive == DYNAMIC for r in last):
+        return False
+    return float(coverage_now) - last[0].coverage_before < config.min_gain
+
+
 class ChoosePrimitive(py_trees.behaviour.Behaviour):
     """Reads the observation, draws the primitive (Eq. 3/Eq. 4) and writes a PrimitiveChoice."""
 
     def __init__(self, name: str, pairs: tuple[SameSidePair, ...], rng: np.random.Generator,
-                 config: PrimitivePolicyConfig):
+                 config: PrimitivePolicyConfig, stall_escape: StallEscapeConfig | None = None):
         super().__init__(name=name)
         self.pairs = pairs
         self.rng = rng
         self.config = config
+        self.stall_escape = stall_escape or StallEscapeConfig(enabled=False)
         self.bb = self.attach_blackboard_client(name=name)
-        for key in (OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_FRAME_KEY):
+        for key in (OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_FRAME_KEY, ACTION_LOG_KEY):
             self.bb.register_key(key, access=Access.READ)
         self.bb.register_key(PRIMITIVE_KEY, access=Access.WRITE)
         self.bb.register_key(FAILURE_REASON_KEY, access=Access.WRITE)
@@ -144,13 +163,23 @@ class ChoosePrimitive(py_trees.behaviour.Behaviour):
     def update(self) -> Status:
         try:
             frame = self.bb.get(OBS_FRAME_KEY)
-            choice = choose_primitive(self.bb.get(OBS_COVERAGE_KEY), self.bb.get(OBS_KEYPOINTS_KEY),
-                                      frame.camera, self.pairs, self.rng, self.config)
+            coverage, keypoints = self.bb.get(OBS_COVERAGE_KEY), self.bb.get(OBS_KEYPOINTS_KEY)
+            choice = choose_primitive(coverage, keypoints, frame.camera, self.pairs, self.rng, self.config)
+            if choice.primitive != DYNAMIC and self._stalled(coverage, keypoints):
+                choice = PrimitiveChoice(DYNAMIC, choice.coverage, choice.fling_probability, stall_escape=True)
         except (FabricFoldError, KeyError) as e:
             reason = f"{self.name}: {e}"
             self.bb.set(FAILURE_REASON_KEY, reason)
             self.feedback_message = reason
             return Status.FAILURE
         self.bb.set(PRIMITIVE_KEY, choice)
-        self.feedback_message = f"{choice.primitive} (P(fling)={choice.fling_probability:.2f})"
+        self.feedback_message = f"{choice.primitive} (P(fling)={choice.fling_probability:.2f})" + (
+            ", quasi-static actions stalled" if choice.stall_escape else "")
         return Status.SUCCESS
+
+    def _stalled(self, coverage: float, keypoints) -> bool:
+        cfg = self.stall_escape
+        if not cfg.enabled or self.config.mode != "multi" or getattr(keypoints, "fabric", None) not in cfg.fabrics:
+            return False
+        log = self.bb.get(ACTION_LOG_KEY) if self.bb.exists(ACTION_LOG_KEY) else ()
+        return stalled(log, coverage, cfg)

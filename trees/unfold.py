@@ -59,7 +59,7 @@ def build_unfold(fabric: str, leaves: SkillLeaves, perception: PerceptionKit, co
             FallbackCandidateLeft(name="next-best candidate left?"),
             Seq(name="choose action", memory=True, children=[
                 ChoosePrimitive(name="choose primitive (Eq. 3/Eq. 4)", pairs=config.pairs_for(fabric), rng=rng,
-                                config=config.policy),
+                                config=config.policy, stall_escape=config.stall_escape),
                 ChooseGrasps(name="grasp candidates", policy=perception.grasp_policy, k=config.grasp_candidates,
                              oversample=config.candidate_oversample, validity_config=config.validity,
                              fallbacks=config.primitive_fallbacks if config.policy.mode == "multi" else None,

@@ -4,10 +4,11 @@ import pytest
 
 from fakes import keypoint_set, flat_tshirt_uv, overhead_camera
 from kinematics.errors import ConfigError, PerceptionError
-from trees.config import PrimitivePolicyConfig, SameSidePair, tshirt_same_side_pairs
+from trees.config import PrimitivePolicyConfig, SameSidePair, StallEscapeConfig, tshirt_same_side_pairs
+from trees.episode import ActionRecord
 from trees.keys import OBS_COVERAGE_KEY, OBS_FRAME_KEY, OBS_KEYPOINTS_KEY, PRIMITIVE_KEY
 from trees.policy import (ChoosePrimitive, SameSideMeasure, choose_primitive, fling_probability,
-                          quasi_static_primitive, same_side_measures)
+                          quasi_static_primitive, same_side_measures, stalled)
 
 CFG = PrimitivePolicyConfig()
 N = 10_000
@@ -158,3 +159,25 @@ def test_quasi_static_baseline_is_eq4_alone():
 def test_unknown_policy_mode():
     with pytest.raises(ConfigError, match="unknown policy"):
         PrimitivePolicyConfig(mode="sock")
+
+
+def _record(primitive, before, executed=True, phase="unfold"):
+    return ActionRecord(1, executed, phase, primitive, None, "", before, 0, True, "", 1.0, 0.0)
+
+
+def test_stalled_needs_a_window_of_quasi_static_actions_without_gain():
+    cfg = StallEscapeConfig(window=3, min_gain=0.03)
+    pp = [_record("pick_place", c) for c in (0.70, 0.71, 0.715)]
+    assert stalled(pp, 0.72, cfg)  # +0.02 over three pulls
+    assert not stalled(pp, 0.73, cfg)  # +0.03 is progress
+    assert not stalled(pp[1:], 0.70, cfg)  # only two so far
+    assert not stalled([pp[0], _record("fling", 0.71), pp[2]], 0.70, cfg)
+    # Unexecuted (refused) attempts and fold actions are not in the window.
+    assert stalled(pp + [_record("pick_place", 0.72, executed=False), _record("fold", 0.72, phase="fold")], 0.72, cfg)
+
+
+def test_stall_escape_config_validated():
+    with pytest.raises(ConfigError, match="window"):
+        StallEscapeConfig(window=0)
+    with pytest.raises(ConfigError, match="unknown fabrics"):
+        StallEscapeConfig(fabrics=("sock",))

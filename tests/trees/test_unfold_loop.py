@@ -8,7 +8,7 @@ from fakes import (FakeBackend, FakeCoverage, FakeGraspPolicy, FakeWorld, fake_l
 from kinematics.errors import ConfigError
 from trees.gate import PAPER_GATE, FlatGateConfig, cloth_reaches_missing_corner
 from trees.grasps import CandidateParamsConfig
-from trees.config import PrimitivePolicyConfig, TreeConfig, UnfoldConfig, tshirt_same_side_pairs
+from trees.config import PrimitivePolicyConfig, StallEscapeConfig, TreeConfig, UnfoldConfig, tshirt_same_side_pairs
 from trees.builtin import fold_towel, fold_tshirt, unfold
 from trees.keys import ACTION_LOG_KEY, ACTIONS_KEY, FAILURE_REASON_KEY, PRIMITIVE_KEY
 
@@ -370,3 +370,31 @@ def test_a_corner_turned_under_is_not_inferred():
     under = mask & ~((u - 300) + (v - 250) > -60)  # a 60 px triangle folded away at corner3
     assert cloth_reaches_missing_corner(kps, under, 10.0) is None
     assert cloth_reaches_missing_corner(kps, mask & ~((u - 300) + (v - 250) > -8), 10.0) == "corner3"
+
+
+def _towel_two_corners_hidden(coverage):
+    uv = flat_towel_uv()
+    del uv["corner2"], uv["corner3"]
+    return FakeWorld(fabric="towel", coverage=coverage, uv=uv, gain={"fling": 0.0, "pick_place": 0.005})
+
+
+def test_stalled_pick_and_place_escapes_to_a_fling():
+    # Above S2 Eq. 3 draws a fling with P = 0.01; three pulls gaining 0.015 together trigger one.
+    world = _towel_two_corners_hidden(0.9)
+    run_tree(build(world, seed=0, max_actions=8), world)
+    assert skills_called(world) == ["pick_place"] * 3 + ["fling"] + ["pick_place"] * 3 + ["fling"]
+    assert [r.primitive for r in BB.get(ACTION_LOG_KEY)] == skills_called(world)
+    world2 = _towel_two_corners_hidden(0.9)
+    run_tree(build(world2, seed=0, max_actions=8, stall_escape=StallEscapeConfig(enabled=False)), world2)
+    assert skills_called(world2) == ["pick_place"] * 8
+
+
+def test_stall_escape_is_towel_only_by_default_and_not_in_baselines():
+    world = FakeWorld(coverage=0.9, uv={}, gain={"fling": 0.0, "pick_place": 0.0, "pick_drag": 0.0})
+    run_tree(build(world, seed=0, max_actions=5), world)
+    assert "fling" not in skills_called(world)  # the T-shirt keeps Eq. 3 alone
+    world2 = _towel_two_corners_hidden(0.9)
+    cfg = TreeConfig(seed=0, unfold=UnfoldConfig(policy=PrimitivePolicyConfig(mode="pp"), max_actions=5))
+    run_tree(unfold(fabric="towel", config=cfg, leaves=fake_leaves(world2), perception=fake_perception(world2)),
+             world2)
+    assert skills_called(world2) == ["pick_place"] * 5
