@@ -147,7 +147,7 @@ class UnfoldConfig:
     # no such pair, so its quasi-static choice is always pick & place ("others").
     same_side_pairs: dict[str, tuple[SameSidePair, ...]] = field(
         default_factory=lambda: {"tshirt": tshirt_same_side_pairs(DEFAULT_TSHIRT_D0_M), "towel": ()})
-    # The gate's extra coverage bar per fabric (towel 0.85; trees.gate.PAPER_GATE is the paper's gate).
+    # The gate's extra coverage bar per fabric (towel 0.9; trees.gate.PAPER_GATE is the paper's gate).
     flat_gate: FlatGateConfig = field(default_factory=FlatGateConfig)
     # How candidates become skill parameters (an unfold pick & place lifts 0.05 m, not 0.18 m).
     candidate_params: CandidateParamsConfig = field(default_factory=CandidateParamsConfig)

@@ -13,6 +13,7 @@ from py_trees.common import Access, Status
 
 from kinematics.errors import ConfigError, FabricFoldError
 from perception.grasping.geometric import MaskGeometry
+from perception.grasping.towel_corners import drop_interior_corners
 from perception.keypoints.base import KEYPOINT_NAMES, KeypointSet
 from perception.keypoints.ordering import missing_towel_corner
 from trees.keys import OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY
@@ -23,11 +24,12 @@ class FlatGateConfig:
     """Per fabric, the coverage the gate also needs (``coverage >= min_coverage``) on top of the
     paper's ``coverage > S2``. An empty mapping is the paper's gate.
 
-    The towel's 0.85: crumpled towels that left the unfold at 0.817 and 0.801 (S2 = 0.8) carried
-    a corner turned under into the fold and failed the judge (seeds 1003, 1004, third session),
-    while folds from a flat towel pass it 6/6."""
+    The towel's 0.9: folds from a flat towel pass the judge 6/6, but every crumpled towel that
+    left the unfold below it failed: at 0.817/0.801 (seeds 1003/1004, third session, S2 = 0.8),
+    0.855/0.857 (dev seeds 2003/2005 with a 0.85 bar: a strip still folded under), 4.3-4.8 cm
+    mean node distance against the judge's 3 cm."""
 
-    min_coverage: dict[str, float] = field(default_factory=lambda: {"towel": 0.85})
+    min_coverage: dict[str, float] = field(default_factory=lambda: {"towel": 0.9})
     # Above the bar, a towel's one undetected corner counts when the cloth reaches to within
     # corner_tolerance_px of where the other three put it, measured along the ray from the mask
     # centre (a corner turned under ends the cloth at the fold, short of it). The detector missed
@@ -35,6 +37,10 @@ class FlatGateConfig:
     # spent its remaining actions on pulls.
     infer_towel_corner: bool = True
     corner_tolerance_px: float = 10.0
+    # Above the bar, a towel corner detected deeper than this inside the cloth does not count (the
+    # detector marks the fold of a corner turned under: dev seed 2004 passed at 0.927 with corner4
+    # ~29 px inside and its fold failed the judge). None: corners as detected.
+    corner_max_inside_px: float | None = 12.0
 
     def __post_init__(self):
         unknown = set(self.min_coverage) - set(KEYPOINT_NAMES)
@@ -98,8 +104,10 @@ class Unfolded(py_trees.behaviour.Behaviour):
             return Status.FAILURE
         coverage = self.bb.get(OBS_COVERAGE_KEY)
         keypoints = self.bb.get(OBS_KEYPOINTS_KEY)
-        detected = keypoints.detected
         bar = self.flat.bar_for(getattr(keypoints, "fabric", None))
+        if bar is not None and self.flat.corner_max_inside_px is not None and self.bb.exists(OBS_MASK_KEY):
+            keypoints = drop_interior_corners(keypoints, self.bb.get(OBS_MASK_KEY), self.flat.corner_max_inside_px)
+        detected = keypoints.detected
         missing = [k for k in self.needed if k not in detected]
         inferred = self._inferred(keypoints, coverage, bar) if len(missing) == 1 else None
         if inferred is not None and inferred == missing[0]:

@@ -4,6 +4,7 @@
   T-shirt's shoulders or hem corners); then lines through the mask centroid, the principal axis first, then its perpendicular, then
   other angles by the cloth's span; ``width_px=None`` so the grasps sit at the mask's extremes on
   the line (DextAIRity's rule, which the fling skill applies to the same mask).
+- towel corners detected well inside the mask count as undetected (``towel_corners``).
 - pick_place: with towel keypoints where exactly one corner is missing (folded over or under),
   first the cloth nearest the corner's expected place (the parallelogram of the other three) is
   pulled out to it; then the mask points farthest from the centroid (one per direction), pulled
@@ -29,6 +30,7 @@ from kinematics.camera import RGBDFrame
 from kinematics.errors import ConfigError, PerceptionError
 from perception.grasping.base import PRIMITIVES, GraspAction
 from perception.keypoints.base import KeypointSet
+from perception.grasping.towel_corners import drop_interior_corners
 from perception.keypoints.ordering import missing_towel_corner
 from perception.mask import check_mask
 
@@ -53,6 +55,10 @@ class GeometricGraspConfig:
     sleeve_ratio_threshold: float = 0.85
     flat_sleeve_length_px: float | None = None
     min_mask_px: int = 50
+    # A towel corner detected deeper than this inside the cloth is taken as undetected: it marks the
+    # fold of a corner turned under (dev seed 2004 at 0.927: corner4 ~29 px inside), so it is
+    # neither a fling grasp nor a corner to infer the missing one from. None: corners as detected.
+    corner_max_inside_px: float | None = 12.0
 
     def __post_init__(self):
         if self.n_fling_angles < 0 or self.edge_inset_px < 0 or self.pull_px <= 0:
@@ -133,6 +139,8 @@ class GeometricGraspPolicy:
             raise ConfigError(f"k must be >= 1, got {k}")
         shape = None if frame is None else frame.depth_m.shape
         geo = MaskGeometry(check_mask(mask, shape=shape, min_pixels=self.config.min_mask_px))
+        if keypoints is not None and self.config.corner_max_inside_px is not None:
+            keypoints = drop_interior_corners(keypoints, geo.mask, self.config.corner_max_inside_px)
         if primitive == "fling":
             acts = self._fling_edges(geo, keypoints) + self._fling(geo)
         elif primitive == "pick_place":

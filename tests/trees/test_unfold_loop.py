@@ -286,13 +286,13 @@ def _towel(coverage, **kw):
 
 
 def test_towel_gate_needs_the_flat_bar_by_default():
-    # 0.82 is above S2 with every corner detected: the paper's gate passes, ours acts on.
-    world = _towel(0.82, gain={"fling": 0.0, "pick_place": 0.02, "pick_drag": 0.0})
+    # 0.86 is above S2 with every corner detected: the paper's gate passes, ours acts on.
+    world = _towel(0.86, gain={"fling": 0.0, "pick_place": 0.025, "pick_drag": 0.0})
     root = build(world, seed=0)
     run_tree(root, world)
     assert root.status == Status.SUCCESS
-    assert len(world.calls) == 2  # 0.82 -> 0.84 -> 0.86 >= 0.85
-    assert world.coverage == pytest.approx(0.86)
+    assert len(world.calls) == 2  # 0.86 -> 0.885 -> 0.91 >= 0.9
+    assert world.coverage == pytest.approx(0.91)
 
 
 def test_paper_gate_is_available_by_config():
@@ -349,7 +349,7 @@ def _three_corners():
 
 
 def test_towel_gate_takes_a_missed_corner_the_cloth_reaches():
-    world = FakeWorld(fabric="towel", coverage=0.86, uv=_three_corners())
+    world = FakeWorld(fabric="towel", coverage=0.92, uv=_three_corners())
     run_tree(build(world), world)
     assert world.calls == []
     # Below the flat bar, or with the inference off, the corner must be detected.
