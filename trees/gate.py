@@ -26,8 +26,8 @@ class FlatGateConfig:
 
     The towel's 0.9: folds from a flat towel pass the judge 6/6, but every crumpled towel that
     left the unfold below it failed: at 0.817/0.801 (seeds 1003/1004, third session, S2 = 0.8),
-    0.855/0.857 (dev seeds 2003/2005 with a 0.85 bar: a strip still folded under), 4.3-4.8 cm
-    mean node distance against the judge's 3 cm."""
+    0.855/0.857 (dev seeds 2003/2005 with a 0.85 bar, an edge still turned under: 3.1/4.3 cm mean
+    node distance against the judge's 3 cm)."""
 
     min_coverage: dict[str, float] = field(default_factory=lambda: {"towel": 0.9})
     # Above the bar, a towel's one undetected corner counts when the cloth reaches to within
