@@ -88,9 +88,30 @@ class FlingConfig:
     # seeds 2, 3, 6, 8 with past_taut_m 0.03: mean coverage 0.713 -> 0.738; the six other seeds:
     # 0.720 (old defaults) -> 0.719, i.e. no gain there.
     lay_points_m: tuple[tuple[float, float], ...] = ((0.05, 0.45), (0.30, 0.25))
+    # Heights relative to the hanging cloth (the front camera's hang, measured once lifted to
+    # fling_height_m; the values above apply when it is unknown). swing_clearance_m: the swing carries the
+    # cloth's bottom this far above the table (None: at fling_height_m; never above it nor below
+    # min_swing_height_m). lay_bottom_points_m: (back_m, bottom_above_table_m) pairs that replace
+    # lay_points_m, the tool height being the hang plus the second value (clipped to the release
+    # and swing heights).
+    swing_clearance_m: float | None = None
+    # The forward swing ends this far (cloth bottom above the table) down: None, at the swing height.
+    front_bottom_m: float | None = None
+    min_swing_height_m: float = 0.35
+    lay_bottom_points_m: tuple[tuple[float, float], ...] | None = None
+    # The lay-down (front point to release) at this fraction of the joint speed limits, after a
+    # rest of front_hold_s at the front (1.0 and 0: one blended swing, as before).
+    lay_velocity_scale: float = 1.0
+    front_hold_s: float = 0.0
     swing_back_m: float = 0.15
     release_height_m: float = 0.06
     front_camera: str = "front"
+
+    @property
+    def lays_from_hang(self) -> bool:
+        """Whether the swing needs the front camera's hang (heights relative to the cloth's bottom)."""
+        return (self.swing_clearance_m is not None or self.lay_bottom_points_m is not None
+                or self.front_bottom_m is not None)
 
     def __post_init__(self):
         _require_positive(self, "pickup_height_m", "lift_height_m", "min_width_m", "max_width_m", "stretch_step_m",
@@ -110,6 +131,21 @@ class FlingConfig:
             if not ok:
                 raise ConfigError("FlingConfig.lay_points_m must hold (back_m >= 0, height_m > 0) pairs, "
                                   f"got {point!r}")
+        for point in self.lay_bottom_points_m or ():
+            ok = (isinstance(point, tuple) and len(point) == 2 and all(np.isfinite(v) for v in point)
+                  and point[0] >= 0)
+            if not ok:
+                raise ConfigError("FlingConfig.lay_bottom_points_m must hold (back_m >= 0, bottom_above_table_m) "
+                                  f"pairs, got {point!r}")
+        if not (np.isfinite(self.lay_velocity_scale) and 0 < self.lay_velocity_scale <= 1):
+            raise ConfigError(f"FlingConfig.lay_velocity_scale must be in (0, 1], got {self.lay_velocity_scale}")
+        if not (np.isfinite(self.front_hold_s) and self.front_hold_s >= 0):
+            raise ConfigError(f"FlingConfig.front_hold_s must be >= 0, got {self.front_hold_s}")
+        if self.swing_clearance_m is not None and not np.isfinite(self.swing_clearance_m):
+            raise ConfigError(f"FlingConfig.swing_clearance_m must be finite or None, got {self.swing_clearance_m}")
+        if not (np.isfinite(self.min_swing_height_m) and 0 < self.min_swing_height_m <= self.fling_height_m):
+            raise ConfigError(f"FlingConfig.min_swing_height_m must be in (0, fling_height_m], "
+                              f"got {self.min_swing_height_m}")
 
 
 @dataclass(frozen=True)
