@@ -107,12 +107,15 @@ class StallEscapeConfig:
     actions were all quasi-static and together raised coverage by less than ``min_gain``, the next
     action is a fling, for the fabrics named. With the 0.05 m pick & place a towel between S1 and
     S2 crept (seed 2001: 0.671 -> 0.751 in 13 pulls) because Eq. 3 draws a fling there with only
-    P = S2 - C; the edge fling gained +0.11 on average from 0.5-0.65 (third session's trials)."""
+    P = S2 - C; the edge fling gained +0.11 on average from 0.5-0.65 (third session's trials).
+    Only below S2 unless ``below_s2_only`` is False: the escapes taken at 0.80-0.88 lost coverage
+    (dev seeds 2001/2002/2003: 0.849 -> 0.619, 0.801 -> 0.770, 0.878 -> 0.809)."""
 
     enabled: bool = True
     window: int = 3
     min_gain: float = 0.03
     fabrics: tuple[str, ...] = ("towel",)
+    below_s2_only: bool = True
 
     def __post_init__(self):
         if not isinstance(self.window, int) or isinstance(self.window, bool) or self.window < 1:

@@ -12,7 +12,8 @@ same-side pair are detected; d_ss their distance; d0 the same distance on the fl
 Distances are measured on the table plane (metres) so they do not depend on the camera height.
 
 Our addition (``StallEscapeConfig``, on by default for the towel): after ``window`` quasi-static
-actions in a row that together gained less than ``min_gain``, the next action is a fling.
+actions in a row that together gained less than ``min_gain``, the next action is a fling (while
+coverage is below S2).
 """
 from __future__ import annotations
 
@@ -180,6 +181,8 @@ class ChoosePrimitive(py_trees.behaviour.Behaviour):
     def _stalled(self, coverage: float, keypoints) -> bool:
         cfg = self.stall_escape
         if not cfg.enabled or self.config.mode != "multi" or getattr(keypoints, "fabric", None) not in cfg.fabrics:
+            return False
+        if cfg.below_s2_only and coverage >= self.config.s2:
             return False
         log = self.bb.get(ACTION_LOG_KEY) if self.bb.exists(ACTION_LOG_KEY) else ()
         return stalled(log, coverage, cfg)

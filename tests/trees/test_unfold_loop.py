@@ -372,28 +372,45 @@ def test_a_corner_turned_under_is_not_inferred():
     assert cloth_reaches_missing_corner(kps, mask & ~((u - 300) + (v - 250) > -8), 10.0) == "corner3"
 
 
-def _towel_two_corners_hidden(coverage):
+def _towel_two_corners_hidden(coverage, pp_gain=0.005):
     uv = flat_towel_uv()
     del uv["corner2"], uv["corner3"]
-    return FakeWorld(fabric="towel", coverage=coverage, uv=uv, gain={"fling": 0.0, "pick_place": 0.005})
+    return FakeWorld(fabric="towel", coverage=coverage, uv=uv, gain={"fling": 0.0, "pick_place": pp_gain})
 
 
-def test_stalled_pick_and_place_escapes_to_a_fling():
-    # Above S2 Eq. 3 draws a fling with P = 0.01; three pulls gaining 0.015 together trigger one.
-    world = _towel_two_corners_hidden(0.9)
-    run_tree(build(world, seed=0, max_actions=8), world)
+def _seed_without_eq3_flings(p_fling, n):
+    # The tree draws from default_rng(seed): a seed whose first n draws are all quasi-static.
+    return next(seed for seed in range(1000) if (np.random.default_rng(seed).random(n) >= p_fling).all())
+
+
+def test_stalled_pick_and_place_escapes_to_a_fling_below_s2():
+    # At 0.78 Eq. 3 draws a fling with P = 0.02; three pulls gaining nothing trigger one.
+    seed = _seed_without_eq3_flings(0.02, 8)
+    world = _towel_two_corners_hidden(0.78, pp_gain=0.0)
+    run_tree(build(world, seed=seed, max_actions=8), world)
     assert skills_called(world) == ["pick_place"] * 3 + ["fling"] + ["pick_place"] * 3 + ["fling"]
     assert [r.primitive for r in BB.get(ACTION_LOG_KEY)] == skills_called(world)
-    world2 = _towel_two_corners_hidden(0.9)
-    run_tree(build(world2, seed=0, max_actions=8, stall_escape=StallEscapeConfig(enabled=False)), world2)
+    world2 = _towel_two_corners_hidden(0.78, pp_gain=0.0)
+    run_tree(build(world2, seed=seed, max_actions=8, stall_escape=StallEscapeConfig(enabled=False)), world2)
     assert skills_called(world2) == ["pick_place"] * 8
 
 
+def test_no_stall_escape_above_s2_unless_configured():
+    # Above S2 (P(fling) = 0.01) the escape's flings lost coverage on the dev seeds: pulls go on.
+    world = _towel_two_corners_hidden(0.85)
+    run_tree(build(world, seed=0, max_actions=8), world)
+    assert skills_called(world) == ["pick_place"] * 8
+    world2 = _towel_two_corners_hidden(0.85)
+    run_tree(build(world2, seed=0, max_actions=8, stall_escape=StallEscapeConfig(below_s2_only=False)), world2)
+    assert skills_called(world2) == ["pick_place"] * 3 + ["fling"] + ["pick_place"] * 3 + ["fling"]
+
+
 def test_stall_escape_is_towel_only_by_default_and_not_in_baselines():
-    world = FakeWorld(coverage=0.9, uv={}, gain={"fling": 0.0, "pick_place": 0.0, "pick_drag": 0.0})
-    run_tree(build(world, seed=0, max_actions=5), world)
+    seed = _seed_without_eq3_flings(0.02, 5)
+    world = FakeWorld(coverage=0.78, uv={}, gain={"fling": 0.0, "pick_place": 0.0, "pick_drag": 0.0})
+    run_tree(build(world, seed=seed, max_actions=5), world)
     assert "fling" not in skills_called(world)  # the T-shirt keeps Eq. 3 alone
-    world2 = _towel_two_corners_hidden(0.9)
+    world2 = _towel_two_corners_hidden(0.78, pp_gain=0.0)
     cfg = TreeConfig(seed=0, unfold=UnfoldConfig(policy=PrimitivePolicyConfig(mode="pp"), max_actions=5))
     run_tree(unfold(fabric="towel", config=cfg, leaves=fake_leaves(world2), perception=fake_perception(world2)),
              world2)
