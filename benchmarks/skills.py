@@ -487,12 +487,14 @@ def _summary(name, values, fmt="{:.3f}"):
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description="Skill-level figures in the pybullet dry-run")
     ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1 "
+                    "(e.g. 10 for held-out fling seeds)")
     ap.add_argument("--only", default="", help="plan | pick_place | fold | fling | drag (default: all)")
     ap.add_argument("--towel-pair", choices=("farthest", "long-edge"), default="farthest",
                     help="fling: which adjacent towel corners (see adjacent_corner_pair)")
     ap.add_argument("--fling-garments", default="towel,tshirt", help="fling: comma-separated garments")
     args = ap.parse_args(argv)
-    seeds = range(args.seeds)
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
     if args.only in ("", "plan"):
         for name, (with_c, without_c) in planning_times_ms().items():
             print(f"planning {name}: {with_c:.1f} ms median (with clearance checks), {without_c:.1f} ms without")

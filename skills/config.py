@@ -103,6 +103,9 @@ class FlingConfig:
     # rest of front_hold_s at the front (1.0 and 0: one blended swing, as before).
     lay_velocity_scale: float = 1.0
     front_hold_s: float = 0.0
+    # The tools this much farther apart from the front point to the last lay-down point (capped at
+    # max_width_m); back to the stretched width at the release.
+    lay_extra_width_m: float = 0.0
     swing_back_m: float = 0.15
     release_height_m: float = 0.06
     front_camera: str = "front"
@@ -139,6 +142,8 @@ class FlingConfig:
                                   f"pairs, got {point!r}")
         if not (np.isfinite(self.lay_velocity_scale) and 0 < self.lay_velocity_scale <= 1):
             raise ConfigError(f"FlingConfig.lay_velocity_scale must be in (0, 1], got {self.lay_velocity_scale}")
+        if not (np.isfinite(self.lay_extra_width_m) and self.lay_extra_width_m >= 0):
+            raise ConfigError(f"FlingConfig.lay_extra_width_m must be >= 0, got {self.lay_extra_width_m}")
         if not (np.isfinite(self.front_hold_s) and self.front_hold_s >= 0):
             raise ConfigError(f"FlingConfig.front_hold_s must be >= 0, got {self.front_hold_s}")
         if self.swing_clearance_m is not None and not np.isfinite(self.swing_clearance_m):

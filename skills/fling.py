@@ -80,7 +80,11 @@ def swing_profile_m(cfg: FlingConfig, hang_m: float = float("nan")) -> list[tupl
 def _swing_targets(motion: MotionPlanner, width_m: float, cfg: FlingConfig,
                    hang_m: float = float("nan")) -> list[dict[str, Pose]]:
     points = swing_profile_m(cfg, hang_m)
-    return [_line_targets(motion, width_m, y, z, _tilt_for(z, cfg), cfg.center_x_m) for y, z in points]
+    # Wider from the front point until the release: the hanging cloth's free end narrows less the
+    # wider its top edge is held, and the front point is where that end comes down.
+    wide = min(width_m + cfg.lay_extra_width_m, max(cfg.max_width_m, width_m))
+    widths = [width_m] + [wide] * (len(points) - 2) + [width_m]
+    return [_line_targets(motion, w, y, z, _tilt_for(z, cfg), cfg.center_x_m) for w, (y, z) in zip(widths, points)]
 
 
 def _swing_waypoints(motion: MotionPlanner, q_now: np.ndarray, width_m: float, cfg: FlingConfig,

@@ -80,3 +80,26 @@ def test_hang_relative_heights_stay_between_the_release_and_the_swing_height():
         FlingConfig(lay_bottom_points_m=((-0.1, 0.0),))
     with pytest.raises(ConfigError, match="lay_velocity_scale"):
         FlingConfig(lay_velocity_scale=0.0)
+
+
+def _tool_gap_m(dual_arm, trajectories):
+    gaps = []
+    for traj in trajectories:
+        for t in np.linspace(0.0, traj.duration_s, 100):
+            q = traj.positions_at(t)
+            left, right = (dual_arm.fk(a, q[dual_arm.arm_slice(a)]).position_m for a in ("left", "right"))
+            gaps.append(abs(right[0] - left[0]))
+    return np.array(gaps)
+
+
+def test_the_lay_down_widens_the_grip_by_lay_extra_width_and_releases_at_the_stretched_width(dual_arm, ik):
+    cfg = FlingConfig(lay_extra_width_m=0.05, max_width_m=0.75)
+    leaf, be = _run_fling(dual_arm, ik, cfg)
+    assert leaf.status == Status.SUCCESS
+    stretched = leaf.stretch_log.widths_m[-1]
+    # The trajectory that ends where the grippers open is the swing (lay-down included).
+    first_open = be.log.index(("open", "left"))
+    swing = be.executed[sum(1 for e in be.log[:first_open] if e[0] == "execute") - 1]
+    gaps = _tool_gap_m(dual_arm, [swing])
+    assert gaps.max() == pytest.approx(min(stretched + 0.05, 0.75), abs=0.005)
+    assert gaps[-1] == pytest.approx(stretched, abs=0.005)
