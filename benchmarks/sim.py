@@ -7,6 +7,8 @@
     python -m benchmarks.sim --stability [--seeds 50] [--state crumpled] [--log run.jsonl]
                                              # explosions / fall-through over seeds (resumable log)
     python -m benchmarks.sim --agreement [--states 10]  # camera-mask vs mesh coverage per garment
+    python -m benchmarks.sim --drift [--seeds 10] [--garment tshirt]
+                                             # how far untouched crumpled piles slide in 2 s of raw physics
 
 Numbers depend on CPU load; on a shared machine say so when quoting them.
 """
@@ -28,6 +30,7 @@ from sim.proxy import ProxyGripper, move_together
 from sim.scripted import ScriptedArms
 from sim.coverage import camera_coverage
 from sim.states import InitialStates, StateCache, StateConfig, StateGenerator, states_for
+from sim.drift import untouched_drift
 from sim.tangles import thread_report
 from sim.world import PybulletWorld, WorldConfig, stability_problem
 
@@ -347,6 +350,38 @@ def run_stability(kinds, seeds: int, names=None, log_path=None, seed_start: int 
     return failures
 
 
+def run_drift(kinds, seeds: int, seed_start: int = 0, duration_s: float = 2.0, limit_m: float = 0.05) -> int:
+    """Each seeded crumpled state (from the cache, generated if missing) left alone on the table
+    for ``duration_s`` of raw physics: how far its centre of mass slides (``sim.drift``). Returns
+    the number of piles that slid more than ``limit_m`` or broke. One pile's figure is chaotic and
+    depends on what the process simulated before (crumpled seed 4: 0.5 cm in 1.5 s in a fresh
+    process, 60 cm after 200 steps of a flat shirt), so read the counts, not single seeds."""
+    bad = 0
+    states = InitialStates()
+    for kind in kinds:
+        with PybulletWorld(WorldConfig(garment=_spec(kind))) as w:
+            drifts, broken = [], []
+            for seed in range(seed_start, seed_start + seeds):
+                try:
+                    nodes = states.apply(w, "crumpled", seed).nodes_m
+                except ClothUnstable as e:  # the state itself could not be made (stability's business)
+                    broken.append(f"seed {seed}: state generation: {e}")
+                    continue
+                r = untouched_drift(w, nodes, duration_s)
+                drifts.append(r.max_drift_m)
+                if r.problem:
+                    broken.append(f"seed {seed}: {r.problem}")
+                bad += bool(r.problem) or r.max_drift_m > limit_m
+            d = np.array(drifts, dtype=float) * 100
+            summary = f"median {np.median(d):.1f} cm, max {d.max():.1f} cm" if len(d) else "no pile measured"
+            print(f"  {kind:6s} crumpled seeds {len(d)}/{seeds}: centre-of-mass slide in {duration_s:.0f} s {summary}, "
+                  f"> {limit_m * 100:.0f} cm: {int((d > limit_m * 100).sum())}, broke: {len(broken)}", flush=True)
+            for b in broken:
+                print("      " + b)
+            bad += sum("state generation" in b for b in broken)
+    return bad
+
+
 def run_agreement(kinds, n_states: int) -> float:
     """Camera-mask coverage (depth above the table) against mesh coverage on cached states."""
     print(f"observed (overhead depth above table) vs mesh coverage, {n_states} states per garment:")
@@ -381,8 +416,9 @@ def main(argv=None) -> int:
     ap.add_argument("--levers", action="store_true")
     ap.add_argument("--resolution", action="store_true")
     ap.add_argument("--agreement", action="store_true", help="camera vs mesh coverage on --states states")
+    ap.add_argument("--drift", action="store_true", help="how far untouched crumpled piles slide (--seeds, default 10)")
     ap.add_argument("--states", type=int, default=10)
-    ap.add_argument("--seeds", type=int, default=50)
+    ap.add_argument("--seeds", type=int, default=None, help="stability: default 50; drift: default 10")
     ap.add_argument("--trials", type=int, default=5, help="resolution: seeded starts per mesh")
     ap.add_argument("--episode", action="append", choices=("place", "fling"), help="resolution: which episodes")
     ap.add_argument("--seed-start", type=int, default=0)
@@ -392,9 +428,11 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     kinds = ("towel", "tshirt") if a.garment == "both" else (a.garment,)
     if a.stability:
-        return 1 if run_stability(kinds, a.seeds, a.state_names, a.log, a.seed_start) else 0
+        return 1 if run_stability(kinds, a.seeds or 50, a.state_names, a.log, a.seed_start) else 0
     if a.agreement:
         return 1 if run_agreement(kinds, a.states) > 0.03 else 0
+    if a.drift:
+        return 1 if run_drift(kinds, a.seeds or 10, a.seed_start) else 0
     if a.levers:
         run_levers(kinds)
     elif a.resolution:
