@@ -28,10 +28,11 @@ class CandidateParamsConfig:
 
     ``pick_place_lift_m``: an unfold pick & place carries its point this high above the place
     height (None: the skill's own 0.18 m). Lifted 0.18 m, the pulled part of a towel hangs, drags
-    the rest and lands with its corner turned under: the geometric policy's best pull on mild
-    towel seeds 0-3 lost 0.030-0.059 coverage at 0.18 m and -0.004..+0.004 at 0.05 m; its
-    missing-corner pull on mild seeds 4, 6, 8 went -0.245/+0.018/-0.133 at 0.18 m and
-    -0.010/+0.057/0.000 at 0.05 m (``benchmarks.grasp_policy --pp-lift``)."""
+    the rest and lands with its corner turned under. The geometric policy's best pull on mild towel
+    seeds 0-13 (``python -m benchmarks.grasp_policy --pp-lift --init mild --seeds 14 --keypoint-weights
+    perception/weights/keypoints_unet.pt``): missing-corner pulls -0.131 mean (9 seeds, -0.291 ..
+    +0.018) at 0.18 m, +0.015 (-0.040 .. +0.057) at 0.05 m; outward pulls -0.083 (5 seeds) at
+    0.18 m, -0.002 at 0.05 m."""
 
     pick_place_lift_m: float | None = 0.05
 
