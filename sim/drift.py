@@ -3,8 +3,9 @@
 Nothing pushes a cloth lying on the table sideways, so its centre of mass must not travel: a
 resting pile can spread, but not slide 0.8 m. In pybullet it does, for self-colliding cloth. What
 was measured (fold_tshirt seed 0, 4th fling, forking the process at the release): the whole shirt
-slid off the table's end at up to 1.7 m/s, 0.3-0.6 s after the release, with no anchor left, the
-untouched-rest rule not engaged and the arms irrelevant (arms teleported away: bit-identical);
+accelerated from the release on (~2.5 m/s^2) and reached the table's end at 1.7 m/s 0.7 s later,
+during the 1 s settle hold, before the arms moved; no anchor was left, the untouched-rest rule
+never engaged, and the arms played no part (arms teleported away: bit-identical result);
 on a frictionless table it slid faster (2 m at 2 m/s^2), with table friction 2 it slid 18 cm;
 physics at 960 or 1920 Hz or 5-200 solver iterations changed nothing; the same pile floating in
 zero gravity without a table kept its centre of mass to 0.1 mm, and without self-collision it lay
