@@ -50,10 +50,12 @@ class FlatGateConfig:
         for fabric, v in self.min_coverage.items():
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 1):
                 raise ConfigError(f"FlatGateConfig.min_coverage[{fabric!r}] must be in [0, 1], got {v!r}")
-
-        if not (isinstance(self.corner_tolerance_px, (int, float)) and math.isfinite(self.corner_tolerance_px)
-                and self.corner_tolerance_px >= 0):
-            raise ConfigError(f"corner_tolerance_px must be >= 0, got {self.corner_tolerance_px!r}")
+        for name in ("corner_tolerance_px", "corner_max_inside_px"):
+            v = getattr(self, name)
+            if name == "corner_max_inside_px" and v is None:
+                continue
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"FlatGateConfig.{name} must be a number >= 0, got {v!r}")
 
     def bar_for(self, fabric: str | None) -> float | None:
         return self.min_coverage.get(fabric) if fabric is not None else None

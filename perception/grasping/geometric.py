@@ -63,6 +63,9 @@ class GeometricGraspConfig:
     def __post_init__(self):
         if self.n_fling_angles < 0 or self.edge_inset_px < 0 or self.pull_px <= 0:
             raise ConfigError("n_fling_angles and edge_inset_px must be >= 0, pull_px > 0")
+        if self.corner_max_inside_px is not None and not (np.isfinite(self.corner_max_inside_px)
+                                                          and self.corner_max_inside_px >= 0):
+            raise ConfigError(f"corner_max_inside_px must be >= 0 or None, got {self.corner_max_inside_px!r}")
         if not 0 < self.sleeve_ratio_threshold <= 1:
             raise ConfigError(f"sleeve_ratio_threshold must be in (0, 1], got {self.sleeve_ratio_threshold}")
 

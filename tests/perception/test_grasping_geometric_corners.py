@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from kinematics.errors import PerceptionError
+from kinematics.errors import ConfigError, PerceptionError
 from perception.grasping.geometric import GeometricGraspConfig, GeometricGraspPolicy
 from perception.grasping.towel_corners import drop_interior_corners
 from perception.keypoints.base import Keypoint, KeypointSet
@@ -30,6 +30,8 @@ def test_an_interior_corner_is_dropped_and_the_edge_ones_kept():
     assert drop_interior_corners(shirt, mask, 1.0) is shirt
     with pytest.raises(PerceptionError, match="bool"):
         drop_interior_corners(kps, mask.astype(np.uint8), 12.0)
+    with pytest.raises(ConfigError, match="corner_max_inside_px"):
+        GeometricGraspConfig(corner_max_inside_px=float("nan"))
 
 
 def test_the_policy_pulls_the_crease_out_instead_of_trusting_the_interior_corner():

@@ -316,6 +316,8 @@ def test_flat_gate_config_rejects_bad_values():
         FlatGateConfig({"sock": 0.9})
     with pytest.raises(ConfigError, match=r"\[0, 1\]"):
         FlatGateConfig({"towel": 1.5})
+    with pytest.raises(ConfigError, match="corner_max_inside_px"):
+        FlatGateConfig(corner_max_inside_px=-1.0)
     with pytest.raises(ConfigError, match="pick_place_lift_m"):
         CandidateParamsConfig(pick_place_lift_m=0.0)
 
