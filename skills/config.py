@@ -39,9 +39,10 @@ class FlingConfig:
 
     Defaults: ~2-3 cm stretch steps until the top edge is straight (FlingBot / Cloth Funnels),
     width <= 0.7 m, swing 0.38 m forward at 0.62 m (about the Gen3's reach there), then down and
-    back through the lay-down points to a release 6 cm up. Tuned in pybullet on crumpled-towel seeds
-    0, 3, 5, 6, 7 (first sessions) and 2, 3, 6, 8 (``past_taut_m``, ``lay_points_m``; third
-    session); ``python -m benchmarks.skills --only fling`` reports all ten. A straight-down
+    back through the lay-down points, laid at 0.3 of the joint speed limits, to a release 6 cm up.
+    Tuned in pybullet on crumpled-towel seeds 0, 3, 5, 6, 7 (first sessions), 2, 3, 6, 8
+    (``past_taut_m``, ``lay_points_m``; third session) and 0, 1, 3, 5, 6 (``lay_velocity_scale``;
+    fourth session); ``python -m benchmarks.skills --only fling`` reports all ten. A straight-down
     Gen3 tool tops out near 0.57 m, so above ``tilt_above_m`` the grippers lean inward by
     ``fling_tilt_rad``.
     """
@@ -89,22 +90,36 @@ class FlingConfig:
     # 0.720 (old defaults) -> 0.719, i.e. no gain there.
     lay_points_m: tuple[tuple[float, float], ...] = ((0.05, 0.45), (0.30, 0.25))
     # Heights relative to the hanging cloth (the front camera's hang, measured once lifted to
-    # fling_height_m; the values above apply when it is unknown). swing_clearance_m: the swing carries the
-    # cloth's bottom this far above the table (None: at fling_height_m; never above it nor below
-    # min_swing_height_m). lay_bottom_points_m: (back_m, bottom_above_table_m) pairs that replace
-    # lay_points_m, the tool height being the hang plus the second value (clipped to the release
-    # and swing heights).
+    # fling_height_m; the values above apply when it is unknown). swing_clearance_m: the swing
+    # carries the cloth's bottom this far above the table (None: at fling_height_m; never above it
+    # nor below min_swing_height_m). front_bottom_m: the forward swing ends with the cloth's bottom
+    # this far above the table (None: at the swing height). lay_bottom_points_m: (back_m,
+    # bottom_above_table_m) pairs that replace lay_points_m (tool height = hang + the second
+    # value, clipped to the release and swing heights). Measured on towel seeds 0, 1, 3, 5, 6
+    # (long-edge pair rule, mean coverage 0.714 with the defaults): lay_bottom ((0, 0),) 0.649;
+    # with swing_clearance 0.05 / 0.10: 0.642 / 0.675; front_bottom 0 / 0.05 and no lay points:
+    # 0.724 / 0.717; none is a default.
     swing_clearance_m: float | None = None
-    # The forward swing ends this far (cloth bottom above the table) down: None, at the swing height.
     front_bottom_m: float | None = None
     min_swing_height_m: float = 0.35
     lay_bottom_points_m: tuple[tuple[float, float], ...] | None = None
-    # The lay-down (front point to release) at this fraction of the joint speed limits, after a
-    # rest of front_hold_s at the front (1.0 and 0: one blended swing, as before).
-    lay_velocity_scale: float = 1.0
+    # The lay-down (front point to release) at this fraction of the joint speed limits, planned on
+    # its own after the forward swing (which stops at the front), after a rest of front_hold_s.
+    # Laid fast, the far edge landed behind the tools while the hanging cloth swung back, was
+    # dragged forward and then back 0.1 m and folded (towel seed 0: landed 0.44 m long of 0.5,
+    # 18 % of the area folded over); laid at 0.3 it stays where it touched down (0.50 m long, 10 %
+    # folded): coverage 0.682 -> 0.763. Towel seeds 0, 1, 3, 5, 6 (tuned on): mean 0.714 at 1.0,
+    # 0.735 at 0.3, 0.699 at 0.15, 0.711 at 0.3 after a 1 s rest at the front; seeds 2, 4, 7, 8, 9
+    # (not tuned on): 0.797 -> 0.829; all ten 0.756 -> 0.782; held-out seeds 10-19: 0.783 -> 0.813
+    # (9 of 10 better or equal). About 4 s more per fling.
+    lay_velocity_scale: float = 0.3
     front_hold_s: float = 0.0
     # The tools this much farther apart from the front point to the last lay-down point (capped at
-    # max_width_m); back to the stretched width at the release.
+    # max_width_m); back to the stretched width at the release. With lay_velocity_scale 0.3, 0.06
+    # helped grasps on the towel's 0.4 m edge (seeds 0, 6: 0.763 / 0.730 -> 0.844 / 0.792; that
+    # free end hangs only 0.16-0.27 m wide) and hurt those on its 0.5 m edge, already held 0.54-0.63
+    # apart (seeds 1, 2, 4, 7: 0.999 / 0.916 / 0.861 / 0.904 -> 0.931 / 0.791 / 0.811 / 0.880): ten
+    # seeds 0.782 -> 0.776, so it stays 0.
     lay_extra_width_m: float = 0.0
     swing_back_m: float = 0.15
     release_height_m: float = 0.06

@@ -109,10 +109,7 @@ def _swing_and_release(motion: MotionPlanner, q_high: np.ndarray, q_to_front: li
     if cfg.lay_velocity_scale < 1.0 or cfg.front_hold_s > 0:
         # The lay-down on its own, after the forward swing has come to rest at the front.
         forward = Move(_plan(motion, motion.planner, [q_high, *q_to_front], cfg.swing_blend), "swing")
-        slow = motion.planner
-        if cfg.lay_velocity_scale < 1.0:
-            slow = TrajectoryPlanner(motion.dual_arm, limits=motion.planner.limits.scaled(cfg.lay_velocity_scale),
-                                     ik=motion.ik)
+        slow = _lay_planner(motion, cfg)
         lay = Move(_plan(motion, slow, [q_to_front[-1], *q_lay], cfg.swing_blend), "lay down",
                    replan=lambda q_now: _plan(motion, slow, [q_now, *q_lay], cfg.swing_blend))
         phases = [forward] + ([Hold(cfg.front_hold_s, until_settled=False, label="hang at front")]
@@ -122,6 +119,17 @@ def _swing_and_release(motion: MotionPlanner, q_high: np.ndarray, q_to_front: li
     last = phases[-1].trajectory
     q_low = last.positions_at(last.duration_s)
     return phases + release_and_retreat(motion, q_low, _ARMS, q_home, cfg.grasp).phases
+
+
+def _lay_planner(motion: MotionPlanner, cfg: FlingConfig):
+    """The injected planner with its joint limits scaled by ``lay_velocity_scale``. A planner
+    without joint limits (the kinematic test fakes) has nothing to scale and plans it as is."""
+    planner = motion.planner
+    limits = getattr(planner, "limits", None)
+    if cfg.lay_velocity_scale >= 1.0 or limits is None:
+        return planner
+    return TrajectoryPlanner(motion.dual_arm, limits=limits.scaled(cfg.lay_velocity_scale), ik=motion.ik,
+                             cartesian=planner.cartesian, start_tolerance_rad=planner.start_tolerance_rad)
 
 
 def _plan(motion: MotionPlanner, planner, waypoints: list, blend: bool):
