@@ -490,7 +490,9 @@ def main(argv=None) -> None:
     ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1 "
                     "(e.g. 10 for held-out fling seeds)")
     ap.add_argument("--only", default="", help="plan | pick_place | fold | fling | drag (default: all)")
-    ap.add_argument("--towel-pair", choices=("farthest", "long-edge"), default="farthest",
+    # long-edge: held by a 0.4 m edge the towel hangs 0.5 m and its free end narrows to 0.10-0.27 m
+    # (seeds 0-3, 6); towel seeds 0-9 at 1960168: mean coverage 0.782 long-edge vs 0.766 farthest.
+    ap.add_argument("--towel-pair", choices=("farthest", "long-edge"), default="long-edge",
                     help="fling: which adjacent towel corners (see adjacent_corner_pair)")
     ap.add_argument("--fling-garments", default="towel,tshirt", help="fling: comma-separated garments")
     args = ap.parse_args(argv)
