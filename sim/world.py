@@ -9,7 +9,7 @@ Time advances in control periods of ``substeps`` physics steps. Speed levers (ea
 - settle detection: the cloth counts as at rest once its fastest node is below
   ``settle_speed_m_s`` for ``settle_periods`` control periods, or once nothing has touched it for
   ``untouched_rest_s`` (see ``WorldConfig``); ``hold(until_settled=True)`` ends then;
-- self-collision only for garments where layering matters (``ClothParams.self_collision``).
+- self-collision off by default (``ClothParams.self_collision``; see ``default_cloth_params``).
 """
 from __future__ import annotations
 
@@ -32,15 +32,22 @@ from sim.pinch import pinched_nodes
 
 
 def default_cloth_params(spec: GarmentSpec) -> ClothParams:
-    """T-shirts get self-collision (sleeves tuck under the body); towels do not need it.
+    """Neither garment self-collides by default: pybullet's self-contact moves a pile that also
+    touches the table.
 
-    A softer T-shirt self-contact (4 mm margin, repulsion 0.1; commit 0a96389) cut a resting
-    pile's crawl ~10x but was reverted: 3 of 42 crumpled seeds then fell through the table during
-    generation (v4 at 6 mm / 0.5: 1 of 50) and a tucked-sleeve state missed its coverage target.
-    The crawl is handled by ``WorldConfig.untouched_rest_s`` instead.
+    Measured (fourth session, ``python -m benchmarks.sim --drift``, ``sim/drift.py``): a crumpled
+    T-shirt with self-collision, untouched on the table, slid as one piece under raw physics -
+    10 cached piles: median 10.3 cm in 2 s, 7 over 5 cm, one fell off, one exploded; in
+    ``fold_tshirt`` the released shirt accelerated at ~2.5 m/s^2 across the table and fell off
+    (seeds 0, 1, 2 all ended so). The same pile floating without gravity or table kept its centre
+    of mass within 0.1 mm, and without self-collision it lay still: the push comes from Bullet's
+    soft self-contact next to a rigid contact, which does not conserve momentum. Margins, repulsion,
+    friction, physics rate and un-threading the layers did not remove it (see ``sim/drift.py``).
+    Without self-collision a garment's layers can pass through each other (the grasp holds the
+    layer its fingers meet, ``WorldConfig.grasp_layer_spread_m``), as the towel always has; a
+    tucked sleeve still lies under the body's outline, but nothing stops it sliding out.
+    ``ClothParams(self_collision=True)`` is still available (480 Hz; it explodes at 240 Hz).
     """
-    if isinstance(spec, TShirtSpec):
-        return ClothParams(self_collision=True, collision_margin_m=min(0.006, 0.25 * spec.edge_m))
     return ClothParams()
 
 

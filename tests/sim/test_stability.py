@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from sim.cloth import ClothParams
 from sim.garments import TShirtSpec
 from sim.world import PybulletWorld, WorldConfig, stability_problem
 
@@ -33,9 +34,11 @@ def test_towel_dropped_edge_first_lands_without_explosion_or_fall_through(towel_
     w.set_cloth_state(w.flat_nodes_m())
 
 
-def test_tshirt_world_loads_self_colliding_at_480hz_and_rests_flat():
-    with PybulletWorld(WorldConfig(garment=TShirtSpec())) as w:
-        assert w.config.cloth_params.self_collision and w.config.physics_rate_hz == 480
+@pytest.mark.parametrize("self_collision, hz", [(False, 240), (True, 480)], ids=["default", "self-colliding"])
+def test_tshirt_world_rests_flat_with_and_without_self_collision(self_collision, hz):
+    cloth = None if not self_collision else ClothParams(self_collision=True)
+    with PybulletWorld(WorldConfig(garment=TShirtSpec(), cloth=cloth)) as w:
+        assert w.config.cloth_params.self_collision == self_collision and w.config.physics_rate_hz == hz
         w.hold(1.0, until_settled=True)
         while w.step():
             pass

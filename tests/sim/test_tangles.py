@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from kinematics.errors import ConfigError
+from sim.cloth import ClothParams
 from sim.garments import TShirtSpec
 from sim.garments import boundary_nodes, mesh_edges
 from sim.tangles import thread_report
@@ -52,8 +53,9 @@ def test_an_untouched_threaded_pile_is_at_rest_after_untouched_rest_s():
     # The failure: with nothing touching it, a threaded pile's self-contact never lets its nodes
     # drop below the settle speed, so physics ran on and the pile crawled (fold_tshirt seed 0: the
     # shirt slid 0.5 m in 1.2 s during an approach, over the table's front edge, and hung down).
+    # The lever is for self-colliding cloth (no longer the T-shirt's default, see default_cloth_params).
     nodes = np.load(THREADED_PILE)
-    with PybulletWorld(WorldConfig(garment=TShirtSpec())) as w:
+    with PybulletWorld(WorldConfig(garment=TShirtSpec(), cloth=ClothParams(self_collision=True))) as w:
         w.set_cloth_state(nodes)
         steps0 = w.n_physics_steps
         w.hold(w.config.untouched_rest_s + 0.1, until_settled=False)
