@@ -25,7 +25,7 @@ from kinematics.errors import ConfigError
 POLICIES = ("multi", "fling", "pp", "pd", "pp+pd")
 POLICY_LABELS = {"multi": "Multi-primitive (Eq. 3 + Eq. 4)", "fling": "Fling", "pp": "P&P", "pd": "P&D",
                  "pp+pd": "P&P+P&D"}
-INITS = ("crumpled", "mild", "tucked_sleeve", "flat")
+INITS = ("crumpled", "mild", "tucked_sleeve", "flat", "half")
 EXIT_USAGE = 2
 
 

@@ -19,7 +19,7 @@ from kinematics.errors import ConfigError, FabricFoldError, MissingWeights
 from trees.config import FABRICS, POLICY_MODES, PrimitivePolicyConfig, TreeConfig
 from trees.registry import UnknownTree, default_fabric, known_trees
 
-INITS = ("crumpled", "mild", "tucked_sleeve", "flat")
+INITS = ("crumpled", "mild", "tucked_sleeve", "flat", "half")
 
 
 class UsageError(ConfigError):

@@ -4,6 +4,8 @@
 - ``crumpled``: grab a random point, lift, lower while circling so the cloth piles up, release;
   repeated until coverage <= ``crumpled_max_coverage``;
 - ``mild``: from flat, fold a random edge flap inward; coverage >= ``mild_min_coverage``;
+- ``half``: from flat, fold edge flaps inward until coverage lies in ``half_coverage`` (the
+  paper's S1 sweep starts its T-shirt at coverage 0.5);
 - ``tucked_sleeve`` (T-shirt only): one proxy lifts the body's side, another drags a sleeve cuff
   under it, then the body is lowered; coverage >= ``tucked_min_coverage``.
 
@@ -33,7 +35,8 @@ from sim.errors import SimError, UnknownName
 from sim.garments import TShirtSpec, boundary_nodes
 from sim.proxy import ProxyGripper, move_together
 
-STATES = ("flat", "crumpled", "mild", "tucked_sleeve")
+# Appended, never reordered: a state's index seeds its random stream.
+STATES = ("flat", "crumpled", "mild", "tucked_sleeve", "half")
 # Bumped (per garment kind) whenever that kind's generation changes, so stale cached states miss.
 # v4 (T-shirt only): crumple attempts restart from flat and lift higher; generation in a fresh
 # process. (A v5 with a softer T-shirt self-contact was tried and reverted; v4 states are valid again.)
@@ -78,6 +81,9 @@ class StateConfig:
     mild_min_coverage: float = 0.7
     mild_max_coverage: float = 0.95
     tucked_min_coverage: float = 0.75
+    half_coverage: tuple[float, float] = (0.42, 0.58)
+    half_flaps: int = 3
+    half_flap_m: tuple[float, float] = (0.2, 0.35)  # how far each flap's edge point is folded in
     max_attempts: int = 4
     settle_max_s: float = 2.0
     # Crumpled cloth must stay within |x|, |y| <= this (the overhead view is +-0.47 m in y).
@@ -91,6 +97,11 @@ class StateConfig:
     def __post_init__(self):
         if self.max_attempts < 1 or self.settle_max_s <= 0:
             raise ConfigError("StateConfig.max_attempts must be >= 1 and settle_max_s > 0")
+        lo, hi = self.half_coverage
+        if not 0 < lo < hi <= 1 or self.half_flaps < 1 or not 0 < self.half_flap_m[0] <= self.half_flap_m[1]:
+            raise ConfigError("StateConfig.half_coverage must be 0 < lo < hi <= 1, half_flaps >= 1, "
+                              f"0 < half_flap_m[0] <= half_flap_m[1]; got {self.half_coverage}, "
+                              f"{self.half_flaps}, {self.half_flap_m}")
         for kind in ("towel", "tshirt"):
             if not isinstance(getattr(self, f"crumple_{kind}"), CrumpleConfig):
                 raise ConfigError(f"StateConfig.crumple_{kind} must be a CrumpleConfig")
@@ -193,30 +204,43 @@ class StateGenerator:
         finally:
             px.remove()
 
+    def _fold_flap(self, world, rng, dist_m: tuple[float, float]) -> None:
+        """Fold a random edge point inward (toward the cloth's centre) by a distance in dist_m."""
+        edge = boundary_nodes(world.garment.triangles)
+        nodes = world.cloth_nodes_m()
+        node = int(rng.choice(edge))
+        centre = nodes[:, :2].mean(axis=0)
+        inward = centre - nodes[node, :2]
+        inward /= max(np.linalg.norm(inward), 1e-9)
+        target = nodes[node, :2] + inward * rng.uniform(*dist_m) + rng.normal(0, 0.02, 2)
+        px = ProxyGripper(world)
+        try:
+            px.grab_node(node)
+            mid = (nodes[node, :2] + target) / 2
+            move_together(world, [(px, [mid[0], mid[1], 0.08])], 0.4)
+            move_together(world, [(px, [target[0], target[1], 0.02])], 0.4)
+            px.release()
+        finally:
+            px.remove()
+        self._settle(world)
+
     def _mild(self, world, rng) -> None:
         for _ in range(self.config.max_attempts):
             self._flat(world, rng)
-            mesh = world.garment
-            edge = boundary_nodes(mesh.triangles)
-            nodes = world.cloth_nodes_m()
-            node = int(rng.choice(edge))
-            centre = nodes[:, :2].mean(axis=0)
-            inward = centre - nodes[node, :2]
-            inward /= max(np.linalg.norm(inward), 1e-9)
-            dist = rng.uniform(0.06, 0.16)
-            target = nodes[node, :2] + inward * dist + rng.normal(0, 0.02, 2)
-            px = ProxyGripper(world)
-            try:
-                px.grab_node(node)
-                mid = (nodes[node, :2] + target) / 2
-                move_together(world, [(px, [mid[0], mid[1], 0.08])], 0.4)
-                move_together(world, [(px, [target[0], target[1], 0.02])], 0.4)
-                px.release()
-            finally:
-                px.remove()
-            self._settle(world)
+            self._fold_flap(world, rng, (0.06, 0.16))
             cov = world.mesh_coverage()
             if self.config.mild_min_coverage <= cov <= self.config.mild_max_coverage:
+                return
+
+    def _half(self, world, rng) -> None:
+        lo, hi = self.config.half_coverage
+        for _ in range(self.config.max_attempts):
+            self._flat(world, rng)
+            for _ in range(self.config.half_flaps):
+                self._fold_flap(world, rng, self.config.half_flap_m)
+                if world.mesh_coverage() <= hi:
+                    break
+            if lo <= world.mesh_coverage() <= hi:
                 return
 
     def _tucked_sleeve(self, world, rng) -> None:

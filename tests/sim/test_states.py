@@ -4,7 +4,8 @@ import pytest
 from sim.coverage import camera_coverage
 from sim.errors import UnknownName
 from sim.garments import TowelSpec, TShirtSpec
-from sim.states import InitialStates, StateCache, StateGenerator, states_for
+from kinematics.errors import ConfigError
+from sim.states import InitialStates, StateCache, StateConfig, StateGenerator, states_for
 from sim.world import PybulletWorld, WorldConfig, stability_problem
 
 
@@ -112,3 +113,18 @@ def test_tucked_sleeve_lies_under_the_body():
             results.append(_below_fraction(nodes, sleeve, body))
         tucked = [f for f, n in results if n >= 5]
         assert tucked and max(tucked) > 0.8, results
+
+
+@pytest.mark.slow
+def test_half_state_lands_in_its_coverage_window():
+    # The paper's S1 sweep starts a T-shirt at coverage 0.5.
+    with PybulletWorld(WorldConfig(garment=TShirtSpec())) as w:
+        nodes, cov = StateGenerator(StateConfig(fresh_process=False)).generate_fresh(w, "half", 0)
+        lo, hi = StateConfig().half_coverage
+        assert lo <= cov <= hi
+        assert stability_problem(nodes) == ""
+
+
+def test_half_state_config_is_checked():
+    with pytest.raises(ConfigError, match="half_coverage"):
+        StateConfig(half_coverage=(0.6, 0.4))
