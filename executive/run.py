@@ -17,6 +17,7 @@ from typing import Callable
 from executive.exit_codes import EXIT_FAILED, EXIT_USAGE
 from kinematics.errors import ConfigError, FabricFoldError, MissingWeights
 from trees.config import FABRICS, POLICY_MODES, PrimitivePolicyConfig, TreeConfig
+from trees.gate import PAPER_GATE
 from trees.registry import UnknownTree, default_fabric, known_trees
 
 INITS = ("crumpled", "mild", "tucked_sleeve", "flat", "half")
@@ -46,6 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "the paper's single-primitive / quasi-static baselines)")
     p.add_argument("--s1", type=float, default=defaults.unfold.policy.s1, help="Eq. 3 threshold S1")
     p.add_argument("--s2", type=float, default=defaults.unfold.policy.s2, help="Eq. 3 threshold S2 / unfold gate")
+    p.add_argument("--paper-gate", action="store_true",
+                   help="the paper's unfold loop exactly: gate = coverage > S2 and keypoints seen (no towel "
+                        "flat bar of 0.9), no stall-escape fling (both are our additions, on by default)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<tree>-<UTC time>/)")
     p.add_argument("--gui", action="store_true", help="show the pybullet GUI")
     p.add_argument("--park", choices=("retract", "home"), default="retract",
@@ -88,6 +92,8 @@ def parse_options(argv: list[str] | None) -> RunOptions:
     base = TreeConfig()
     unfold = replace(base.unfold, max_actions=a.max_actions,
                      policy=PrimitivePolicyConfig(s1=a.s1, s2=a.s2, mode=a.policy))
+    if a.paper_gate:
+        unfold = replace(unfold, flat_gate=PAPER_GATE, stall_escape=replace(unfold.stall_escape, enabled=False))
     config = replace(base, seed=a.seed, unfold=unfold)
     out = a.out or Path("runs") / f"{a.tree}-{datetime.now(timezone.utc):%Y%m%d-%H%M%S}"
     return RunOptions(a.tree, fabric, a.init, a.seed, out, a.gui, a.dump_only, config, a.keypoint_weights,

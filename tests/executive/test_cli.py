@@ -79,3 +79,14 @@ def test_corrupt_weights_file_is_one_line_exit_2(capsys, tmp_path):
     rc = main(["--keypoint-weights", str(bad), "--dump-only", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and err.startswith("error: ")
+
+
+def test_paper_gate_turns_our_unfold_additions_off():
+    from executive.run import parse_options
+    from trees.gate import PAPER_GATE
+
+    ours = parse_options(["--tree", "fold_towel"]).config.unfold
+    assert ours.flat_gate.bar_for("towel") == 0.9 and ours.stall_escape.enabled
+    paper = parse_options(["--tree", "fold_towel", "--paper-gate"]).config.unfold
+    assert paper.flat_gate == PAPER_GATE and paper.flat_gate.bar_for("towel") is None
+    assert not paper.stall_escape.enabled
