@@ -38,16 +38,22 @@ class SagMeasurement:
     columns_scanned: int
 
 
-def measure_sag(frame: RGBDFrame, tool_a_m, tool_b_m, cfg: SagConfig = SagConfig()) -> SagMeasurement:
-    """Sag of the cloth's top edge between two tool points (world, m) seen in ``frame``."""
+def _project_tools(frame: RGBDFrame, tool_a_m, tool_b_m, what: str):
+    """(camera, tools (2, 3) world m, tool depths (2,), tool pixels (2, 2)) of two finite 3-D tool
+    points in front of the camera."""
     cam = frame.camera
     tools = np.array([tool_a_m, tool_b_m], dtype=float)
     if tools.shape != (2, 3) or not np.all(np.isfinite(tools)):
-        raise PerceptionError(f"measure_sag needs two finite 3-D tool points, got {tool_a_m}, {tool_b_m}")
+        raise PerceptionError(f"{what} needs two finite 3-D tool points, got {tool_a_m}, {tool_b_m}")
     depth_tools = cam.depth_of(tools)
     if np.any(depth_tools <= 0):
         raise PerceptionError("a tool point is behind the front camera: check the camera placement")
-    uv = cam.project(tools)
+    return cam, tools, depth_tools, cam.project(tools)
+
+
+def measure_sag(frame: RGBDFrame, tool_a_m, tool_b_m, cfg: SagConfig = SagConfig()) -> SagMeasurement:
+    """Sag of the cloth's top edge between two tool points (world, m) seen in ``frame``."""
+    cam, _, depth_tools, uv = _project_tools(frame, tool_a_m, tool_b_m, "measure_sag")
     if uv[0, 0] > uv[1, 0]:
         uv, depth_tools = uv[::-1], depth_tools[::-1]
     (u0, v0), (u1, v1) = uv
@@ -101,14 +107,7 @@ class HangMeasurement:
 
 def measure_hang(frame: RGBDFrame, tool_a_m, tool_b_m, cfg: HangConfig = HangConfig()) -> HangMeasurement:
     """How far the cloth hangs below two tool points (world, m) seen in ``frame``."""
-    cam = frame.camera
-    tools = np.array([tool_a_m, tool_b_m], dtype=float)
-    if tools.shape != (2, 3) or not np.all(np.isfinite(tools)):
-        raise PerceptionError(f"measure_hang needs two finite 3-D tool points, got {tool_a_m}, {tool_b_m}")
-    depth_tools = cam.depth_of(tools)
-    if np.any(depth_tools <= 0):
-        raise PerceptionError("a tool point is behind the front camera: check the camera placement")
-    uv = cam.project(tools)
+    cam, tools, depth_tools, uv = _project_tools(frame, tool_a_m, tool_b_m, "measure_hang")
     d_mean = float(depth_tools.mean())
     margin_px = cfg.side_margin_m * cam.fx_px / d_mean
     u_lo = max(int(np.floor(uv[:, 0].min() - margin_px)), 0)
