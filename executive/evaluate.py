@@ -204,6 +204,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trials", type=int, default=25)
     p.add_argument("--workers", type=int, default=1, help="parallel worker processes (one per core)")
     p.add_argument("--seed-base", type=int, default=1000, help="trial i uses seed seed_base + i")
+    p.add_argument("--seeds", default=None,
+                   help="comma-separated seeds to run instead of --seed-base/--trials (e.g. the seeds whose "
+                        "initial state meets a table's coverage condition)")
     p.add_argument("--max-actions", type=int, default=20)
     p.add_argument("--s1", type=float, default=0.65)
     p.add_argument("--after", type=int, default=5, help="also report coverage after this many actions")
@@ -226,10 +229,23 @@ def _validate(a) -> list[str]:
     return policies
 
 
+def _seeds(a) -> list[int]:
+    if a.seeds is None:
+        return [a.seed_base + i for i in range(a.trials)]
+    try:
+        seeds = [int(x) for x in a.seeds.split(",") if x.strip()]
+    except ValueError:
+        raise ConfigError(f"--seeds must be comma-separated integers, got {a.seeds!r}") from None
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise ConfigError(f"--seeds must list distinct seeds >= 0, got {a.seeds!r}")
+    return seeds
+
+
 def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     try:
         policies = _validate(a)
+        seeds = _seeds(a)
     except ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
@@ -237,9 +253,9 @@ def main(argv: list[str] | None = None) -> int:
     if a.keypoint_weights is not None and not a.keypoint_weights.is_file():
         print(f"error: keypoint detector weights file {str(a.keypoint_weights)!r} does not exist", file=sys.stderr)
         return EXIT_USAGE
-    specs = [TrialSpec(a.fabric, a.init, pol, a.seed_base + i, a.task, a.max_actions, a.s1,
-                       out / "trials" / pol.replace("+", "_") / f"seed-{a.seed_base + i}", a.keypoint_weights)
-             for pol in policies for i in range(a.trials)]
+    specs = [TrialSpec(a.fabric, a.init, pol, seed, a.task, a.max_actions, a.s1,
+                       out / "trials" / pol.replace("+", "_") / f"seed-{seed}", a.keypoint_weights)
+             for pol in policies for seed in seeds]
     done = [d for d in (load_done(s) for s in specs) if d is not None]
     todo = [s for s in specs if load_done(s) is None]
     print(f"{len(specs)} trials ({len(done)} already done) -> {out}", file=sys.stderr)
@@ -264,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
         print("interrupted: finished trials are kept; rerun the same command to resume", file=sys.stderr)
         return 130
     stats = aggregate(results, a.after)
-    meta = {"fabric": a.fabric, "init": a.init, "task": a.task, "trials": a.trials, "max_actions": a.max_actions,
+    meta = {"fabric": a.fabric, "init": a.init, "task": a.task, "trials": len(seeds), "seeds": seeds, "max_actions": a.max_actions,
             "s1": a.s1, "seed_base": a.seed_base,
             "keypoint_detector": "heuristic" if a.keypoint_weights is None else str(a.keypoint_weights),
             "command": "python -m executive.evaluate " + " ".join(argv if argv is not None else sys.argv[1:])}

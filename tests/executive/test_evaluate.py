@@ -47,6 +47,8 @@ def test_finished_trials_are_not_rerun(tmp_path):
 @pytest.mark.parametrize("argv,msg", [(["--policy", "multi,sock"], "unknown policy"),
                                       (["--fabric", "towel", "--init", "tucked_sleeve"], "tshirt"),
                                       (["--trials", "0"], "--trials"),
+                                      (["--seeds", "3,x"], "--seeds"),
+                                      (["--seeds", "3,3"], "--seeds"),
                                       (["--keypoint-weights", "/nonexistent/unet.pt"], "does not exist")])
 def test_bad_options_are_one_line_errors(argv, msg, capsys):
     assert main(argv) == 2
@@ -59,3 +61,15 @@ def test_keypoint_weights_reach_every_trial_command(tmp_path):
     argv = spec.argv()
     assert argv[argv.index("--keypoint-weights") + 1] == str(w)
     assert "--keypoint-weights" not in TrialSpec("towel", "mild", "multi", 3, "fold", 20, 0.65, tmp_path / "t").argv()
+
+
+def test_seeds_option_runs_exactly_those_seeds(tmp_path, capsys):
+    # Finished trials are read, not rerun: with every listed seed done, nothing is simulated.
+    for seed in (7, 3):
+        d = tmp_path / "trials" / "pp" / f"seed-{seed}"
+        d.mkdir(parents=True)
+        (d / "summary.json").write_text(json.dumps(_summary("pp", seed, [0.72, 0.8], False, ["pick_place"])))
+    assert main(["--init", "mild", "--task", "unfold", "--policy", "pp", "--seeds", "7,3", "--out", str(tmp_path)]) == 0
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert res["meta"]["seeds"] == [7, 3] and res["meta"]["trials"] == 2
+    assert sorted(t["seed"] for t in res["trials"]) == [3, 7]
