@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from kinematics.errors import ConfigError
+from trees.config import PrimitivePolicyConfig
 
 POLICIES = ("multi", "fling", "pp", "pd", "pp+pd")
 POLICY_LABELS = {"multi": "Multi-primitive (Eq. 3 + Eq. 4)", "fling": "Fling", "pp": "P&P", "pd": "P&D",
@@ -223,6 +224,7 @@ def _validate(a) -> list[str]:
         raise ConfigError(f"unknown policy {bad or a.policy!r}; known: {', '.join(POLICIES)}")
     if a.init == "tucked_sleeve" and a.fabric != "tshirt":
         raise ConfigError("--init tucked_sleeve needs --fabric tshirt")
+    PrimitivePolicyConfig(s1=a.s1)  # every trial would exit 2 on an S1 the policy rejects (e.g. S1 >= S2)
     for name in ("trials", "workers", "max_actions", "after"):
         if getattr(a, name) < 1:
             raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")

@@ -48,6 +48,7 @@ def test_finished_trials_are_not_rerun(tmp_path):
                                       (["--fabric", "towel", "--init", "tucked_sleeve"], "tshirt"),
                                       (["--trials", "0"], "--trials"),
                                       (["--seeds", "3,x"], "--seeds"),
+                                      (["--s1", "0.8"], "S1 must be below S2"),
                                       (["--seeds", "3,3"], "--seeds"),
                                       (["--keypoint-weights", "/nonexistent/unet.pt"], "does not exist")])
 def test_bad_options_are_one_line_errors(argv, msg, capsys):
