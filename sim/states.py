@@ -42,7 +42,8 @@ STATES = ("flat", "crumpled", "mild", "tucked_sleeve", "half")
 # process. (A v5 with a softer T-shirt self-contact was tried and reverted; v4 states are valid again.)
 # The towel's generation is unchanged (and was already reproducible), so its key is too.
 # The random stream stays seeded by _RNG_STREAM so a change keeps the draws it does not touch.
-_GENERATOR_VERSION = MappingProxyType({"towel": 3, "tshirt": 4})
+# v5 (T-shirt): tucked_sleeve gets tucked_max_attempts and keeps its best attempt.
+_GENERATOR_VERSION = MappingProxyType({"towel": 3, "tshirt": 5})
 _RNG_STREAM = 1
 
 
@@ -81,6 +82,8 @@ class StateConfig:
     mild_min_coverage: float = 0.7
     mild_max_coverage: float = 0.95
     tucked_min_coverage: float = 0.75
+    # Without self-collision (fourth session) 8 of the first 18 seeds reached 0.75 in 4 attempts.
+    tucked_max_attempts: int = 10
     half_coverage: tuple[float, float] = (0.42, 0.58)
     half_flaps: int = 3
     half_flap_m: tuple[float, float] = (0.2, 0.35)  # how far each flap's edge point is folded in
@@ -95,8 +98,8 @@ class StateConfig:
     fresh_process: bool = True
 
     def __post_init__(self):
-        if self.max_attempts < 1 or self.settle_max_s <= 0:
-            raise ConfigError("StateConfig.max_attempts must be >= 1 and settle_max_s > 0")
+        if self.max_attempts < 1 or self.tucked_max_attempts < 1 or self.settle_max_s <= 0:
+            raise ConfigError("StateConfig.max_attempts and tucked_max_attempts must be >= 1 and settle_max_s > 0")
         lo, hi = self.half_coverage
         if not 0 < lo < hi <= 1 or self.half_flaps < 1 or not 0 < self.half_flap_m[0] <= self.half_flap_m[1]:
             raise ConfigError("StateConfig.half_coverage must be 0 < lo < hi <= 1, half_flaps >= 1, "
@@ -246,7 +249,8 @@ class StateGenerator:
     def _tucked_sleeve(self, world, rng) -> None:
         if not isinstance(world.garment.spec, TShirtSpec):
             raise UnknownName("initial state for a towel", "tucked_sleeve", states_for("towel"))
-        for _ in range(self.config.max_attempts):
+        best = None
+        for _ in range(self.config.tucked_max_attempts):
             self._flat(world, rng)
             sides = ["left", "right"]
             both = rng.random() < 0.4
@@ -254,8 +258,14 @@ class StateGenerator:
             for side in chosen:
                 self._tuck(world, rng, side, deep=not both)
             self._settle(world)
-            if world.mesh_coverage() >= self.config.tucked_min_coverage:
+            cov = world.mesh_coverage()
+            if cov >= self.config.tucked_min_coverage:
                 return
+            if best is None or cov > best[0]:
+                best = (cov, world.cloth_nodes_m())
+        # No attempt reached the target: keep the one closest to it, not merely the last.
+        world.set_cloth_state(best[1])
+        self._settle(world)
 
     def _tuck(self, world, rng, side: str, deep: bool) -> None:
         kp = world.garment.keypoints

@@ -128,3 +128,8 @@ def test_half_state_lands_in_its_coverage_window():
 def test_half_state_config_is_checked():
     with pytest.raises(ConfigError, match="half_coverage"):
         StateConfig(half_coverage=(0.6, 0.4))
+
+
+def test_tucked_attempts_must_be_positive():
+    with pytest.raises(ConfigError, match="tucked_max_attempts"):
+        StateConfig(tucked_max_attempts=0)
