@@ -153,7 +153,6 @@ class FlingTrial:
     peak_tool_speed_m_s: float = float("nan")
     release_tool_speed_m_s: float = float("nan")
     pair: tuple[str, str] = ("", "")  # the grasped keypoints
-    hang_m: float = float("nan")  # how far the cloth hung below the tools after the stretch (front camera)
 
 
 def _note_held_nodes(world) -> dict:
@@ -232,8 +231,7 @@ def fling_trial(garment: str, seed: int, rig: Rig | None = None, config=None,
                           leaf.max_tracking_error_m, log.widths_m[-1] if log.widths_m else float("nan"),
                           log.stop_reason, wall, grasp_spread_m(rig.world, held, (a, b)),
                           reached_swing=any(s.phase == "swing" for s in leaf.tracking), pair=(a, b),
-                          peak_tool_speed_m_s=speeds["peak"], release_tool_speed_m_s=speeds["release"],
-                          hang_m=log.hang_m)
+                          peak_tool_speed_m_s=speeds["peak"], release_tool_speed_m_s=speeds["release"])
     finally:
         rig.close()
 

@@ -89,47 +89,21 @@ class FlingConfig:
     # seeds 2, 3, 6, 8 with past_taut_m 0.03: mean coverage 0.713 -> 0.738; the six other seeds:
     # 0.720 (old defaults) -> 0.719, i.e. no gain there.
     lay_points_m: tuple[tuple[float, float], ...] = ((0.05, 0.45), (0.30, 0.25))
-    # Heights relative to the hanging cloth (the front camera's hang, measured once lifted to
-    # fling_height_m; the values above apply when it is unknown). swing_clearance_m: the swing
-    # carries the cloth's bottom this far above the table (None: at fling_height_m; never above it
-    # nor below min_swing_height_m). front_bottom_m: the forward swing ends with the cloth's bottom
-    # this far above the table (None: at the swing height). lay_bottom_points_m: (back_m,
-    # bottom_above_table_m) pairs that replace lay_points_m (tool height = hang + the second
-    # value, clipped to the release and swing heights). Measured on towel seeds 0, 1, 3, 5, 6
-    # (long-edge pair rule, mean coverage 0.714 with the defaults): lay_bottom ((0, 0),) 0.649;
-    # with swing_clearance 0.05 / 0.10: 0.642 / 0.675; front_bottom 0 / 0.05 and no lay points:
-    # 0.724 / 0.717; none is a default.
-    swing_clearance_m: float | None = None
-    front_bottom_m: float | None = None
-    min_swing_height_m: float = 0.35
-    lay_bottom_points_m: tuple[tuple[float, float], ...] | None = None
     # The lay-down (front point to release) at this fraction of the joint speed limits, planned on
-    # its own after the forward swing (which stops at the front), after a rest of front_hold_s.
-    # Laid fast, the far edge landed behind the tools while the hanging cloth swung back, was
-    # dragged forward and then back 0.1 m and folded (towel seed 0: landed 0.44 m long of 0.5,
-    # 18 % of the area folded over); laid at 0.3 it stays where it touched down (0.50 m long, 10 %
-    # folded): coverage 0.682 -> 0.763. Towel seeds 0, 1, 3, 5, 6 (tuned on): mean 0.714 at 1.0,
-    # 0.735 at 0.3, 0.699 at 0.15, 0.711 at 0.3 after a 1 s rest at the front; seeds 2, 4, 7, 8, 9
-    # (not tuned on): 0.797 -> 0.829; all ten 0.756 -> 0.782; held-out seeds 10-19: 0.783 -> 0.813
-    # (9 of 10 better or equal). About 4 s more per fling.
+    # its own after the forward swing (which stops at the front). Laid fast, the far edge landed
+    # behind the tools while the hanging cloth swung back, was dragged forward and then back 0.1 m
+    # and folded (towel seed 0: landed 0.44 m long of 0.5, 18 % of the area folded over); laid at
+    # 0.3 it stays where it touched down (0.50 m long, 10 % folded): coverage 0.682 -> 0.763. Towel
+    # seeds 0, 1, 3, 5, 6 (tuned on): mean 0.714 at 1.0, 0.735 at 0.3, 0.699 at 0.15; seeds 2, 4,
+    # 7, 8, 9 (not tuned on): 0.797 -> 0.829; all ten 0.756 -> 0.782; held-out seeds 10-19: 0.783 ->
+    # 0.813 (9 of 10 better or equal). About 4 s more per fling. Tried on seeds 0, 1, 3, 5, 6 and
+    # not kept (fourth session; code removed): heights placed from the front camera's measured hang
+    # (0.642-0.724), a 1 s rest at the front (0.711), 6 cm wider grip during the lay-down (0.766
+    # there, 0.776 over all ten), release at 3 cm (0.700), 0.25 m drag back before release (0.686).
     lay_velocity_scale: float = 0.3
-    front_hold_s: float = 0.0
-    # The tools this much farther apart from the front point to the last lay-down point (capped at
-    # max_width_m); back to the stretched width at the release. With lay_velocity_scale 0.3, 0.06
-    # helped grasps on the towel's 0.4 m edge (seeds 0, 6: 0.763 / 0.730 -> 0.844 / 0.792; that
-    # free end hangs only 0.16-0.27 m wide) and hurt those on its 0.5 m edge, already held 0.54-0.63
-    # apart (seeds 1, 2, 4, 7: 0.999 / 0.916 / 0.861 / 0.904 -> 0.931 / 0.791 / 0.811 / 0.880): ten
-    # seeds 0.782 -> 0.776, so it stays 0.
-    lay_extra_width_m: float = 0.0
     swing_back_m: float = 0.15
     release_height_m: float = 0.06
     front_camera: str = "front"
-
-    @property
-    def lays_from_hang(self) -> bool:
-        """Whether the swing needs the front camera's hang (heights relative to the cloth's bottom)."""
-        return (self.swing_clearance_m is not None or self.lay_bottom_points_m is not None
-                or self.front_bottom_m is not None)
 
     def __post_init__(self):
         _require_positive(self, "pickup_height_m", "lift_height_m", "min_width_m", "max_width_m", "stretch_step_m",
@@ -149,23 +123,8 @@ class FlingConfig:
             if not ok:
                 raise ConfigError("FlingConfig.lay_points_m must hold (back_m >= 0, height_m > 0) pairs, "
                                   f"got {point!r}")
-        for point in self.lay_bottom_points_m or ():
-            ok = (isinstance(point, tuple) and len(point) == 2 and all(np.isfinite(v) for v in point)
-                  and point[0] >= 0)
-            if not ok:
-                raise ConfigError("FlingConfig.lay_bottom_points_m must hold (back_m >= 0, bottom_above_table_m) "
-                                  f"pairs, got {point!r}")
         if not (np.isfinite(self.lay_velocity_scale) and 0 < self.lay_velocity_scale <= 1):
             raise ConfigError(f"FlingConfig.lay_velocity_scale must be in (0, 1], got {self.lay_velocity_scale}")
-        if not (np.isfinite(self.lay_extra_width_m) and self.lay_extra_width_m >= 0):
-            raise ConfigError(f"FlingConfig.lay_extra_width_m must be >= 0, got {self.lay_extra_width_m}")
-        if not (np.isfinite(self.front_hold_s) and self.front_hold_s >= 0):
-            raise ConfigError(f"FlingConfig.front_hold_s must be >= 0, got {self.front_hold_s}")
-        if self.swing_clearance_m is not None and not np.isfinite(self.swing_clearance_m):
-            raise ConfigError(f"FlingConfig.swing_clearance_m must be finite or None, got {self.swing_clearance_m}")
-        if not (np.isfinite(self.min_swing_height_m) and 0 < self.min_swing_height_m <= self.fling_height_m):
-            raise ConfigError(f"FlingConfig.min_swing_height_m must be in (0, fling_height_m], "
-                              f"got {self.min_swing_height_m}")
 
 
 @dataclass(frozen=True)

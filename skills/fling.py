@@ -23,7 +23,7 @@ from skills.geometry import resolve_line_grasp
 from skills.motion import MotionPlanner
 from skills.params import LineGraspParams
 from skills.phases import CheckHolding, Hold, Move, Replan
-from skills.taut import HangConfig, SagConfig, SagMeasurement, measure_hang, measure_sag
+from skills.taut import SagConfig, SagMeasurement, measure_sag
 
 _ARMS = ("left", "right")
 
@@ -44,78 +44,43 @@ def _tilt_for(z_m: float, cfg: FlingConfig) -> float:
 @dataclass
 class StretchLog:
     """Widths and the front camera's sag at each; with ``past_taut_m`` the last width (the pull
-    past taut) has no sag of its own. ``hang_m``: how far the cloth hung below the tools once
-    lifted clear (front camera; nan when the swing did not ask for it)."""
+    past taut) has no sag of its own."""
 
     widths_m: list[float] = field(default_factory=list)
     sags_m: list[float] = field(default_factory=list)
     stop_reason: str = ""
-    hang_m: float = float("nan")
 
 
-def swing_profile_m(cfg: FlingConfig, hang_m: float = float("nan")) -> list[tuple[float, float]]:
-    """(y, z) of the tools through the high part: up at the start, forward, then down and back
-    through the lay-down points to the release point. ``hang_m`` (how far the cloth hangs below
-    the tools, nan if unknown) places the swing and the lay-down points where ``cfg`` asks for
-    heights relative to the cloth's bottom."""
-    fwd, y0 = cfg.forward_y_sign, cfg.start_y_m
-    known = bool(np.isfinite(hang_m))
-    h = cfg.fling_height_m
-    if known and cfg.swing_clearance_m is not None:
-        h = float(np.clip(hang_m + cfg.swing_clearance_m, cfg.min_swing_height_m, cfg.fling_height_m))
+def _swing_targets(motion: MotionPlanner, width_m: float, cfg: FlingConfig) -> list[dict[str, Pose]]:
+    """Tool goals of the high part: up at the start, forward, then down and back through the lay-down
+    points to the release point."""
+    fwd, y0, h = cfg.forward_y_sign, cfg.start_y_m, cfg.fling_height_m
     y_front = y0 + fwd * cfg.swing_forward_m
-    z_front = h
-    if known and cfg.front_bottom_m is not None:
-        z_front = float(np.clip(hang_m + cfg.front_bottom_m, cfg.release_height_m, h))
-    points = [(y0, h), (y_front, z_front)]
-    if known and cfg.lay_bottom_points_m is not None:
-        lay = [(back, float(np.clip(hang_m + above, cfg.release_height_m, h))) for back, above in cfg.lay_bottom_points_m]
-    else:
-        lay = list(cfg.lay_points_m)
-    points += [(y_front - fwd * back, z) for back, z in lay]
+    points = [(y0, h), (y_front, h)]
+    points += [(y_front - fwd * back, z) for back, z in cfg.lay_points_m]
     points.append((y0 - fwd * cfg.swing_back_m, cfg.release_height_m))
-    return points
+    return [_line_targets(motion, width_m, y, z, _tilt_for(z, cfg), cfg.center_x_m) for y, z in points]
 
 
-def _swing_targets(motion: MotionPlanner, width_m: float, cfg: FlingConfig,
-                   hang_m: float = float("nan")) -> list[dict[str, Pose]]:
-    points = swing_profile_m(cfg, hang_m)
-    # Wider from the front point until the release: the hanging cloth's free end narrows less the
-    # wider its top edge is held, and the front point is where that end comes down.
-    wide = min(width_m + cfg.lay_extra_width_m, max(cfg.max_width_m, width_m))
-    widths = [width_m] + [wide] * (len(points) - 2) + [width_m]
-    return [_line_targets(motion, w, y, z, _tilt_for(z, cfg), cfg.center_x_m) for w, (y, z) in zip(widths, points)]
-
-
-def _swing_waypoints(motion: MotionPlanner, q_now: np.ndarray, width_m: float, cfg: FlingConfig,
-                     hang_m: float = float("nan")) -> list:
+def _swing_waypoints(motion: MotionPlanner, q_now: np.ndarray, width_m: float, cfg: FlingConfig) -> list:
     """Joint waypoints (IK) of the high part; raises ``UnreachablePose`` if any is out of reach."""
-    return motion.chain(q_now, _swing_targets(motion, width_m, cfg, hang_m))
+    return motion.chain(q_now, _swing_targets(motion, width_m, cfg))
 
 
-def _lift(motion: MotionPlanner, q_now: np.ndarray, width_m: float, cfg: FlingConfig) -> list:
-    """Lift clear of the table to ``fling_height_m`` and let the cloth hang."""
-    (q_high,) = motion.chain(q_now, [_line_targets(motion, width_m, cfg.start_y_m, cfg.fling_height_m,
-                                                   _tilt_for(cfg.fling_height_m, cfg), cfg.center_x_m)])
-    return [move(motion, q_now, [q_high], "lift clear of table"), Hold(cfg.hang_s, until_settled=False, label="hang")]
-
-
-def _swing_and_release(motion: MotionPlanner, q_high: np.ndarray, q_to_front: list, q_lay: list,
+def _swing_and_release(motion: MotionPlanner, q_high: np.ndarray, q_front: np.ndarray, q_lay: list,
                        q_home: np.ndarray, cfg: FlingConfig) -> list:
-    """From the lifted pose ``q_high`` through the joint waypoints ``q_to_front`` (the forward
-    swing) and ``q_lay`` (down and back through the lay-down points to the release), release,
-    retreat. With ``swing_blend`` the via points are passed without stopping (towel seeds 0, 6, 7
-    with a 0.30 m forward swing: mean coverage 0.786 blended, 0.766 resting at each)."""
-    if cfg.lay_velocity_scale < 1.0 or cfg.front_hold_s > 0:
+    """From the lifted pose ``q_high`` forward to ``q_front``, down and back through ``q_lay`` (the
+    lay-down points and the release), release, retreat. With ``swing_blend`` the via points are
+    passed without stopping (towel seeds 0, 6, 7 with a 0.30 m forward swing: mean coverage 0.786
+    blended, 0.766 resting at each)."""
+    if cfg.lay_velocity_scale < 1.0:
         # The lay-down on its own, after the forward swing has come to rest at the front.
-        forward = Move(_plan(motion, motion.planner, [q_high, *q_to_front], cfg.swing_blend), "swing")
         slow = _lay_planner(motion, cfg)
-        lay = Move(_plan(motion, slow, [q_to_front[-1], *q_lay], cfg.swing_blend), "lay down",
-                   replan=lambda q_now: _plan(motion, slow, [q_now, *q_lay], cfg.swing_blend))
-        phases = [forward] + ([Hold(cfg.front_hold_s, until_settled=False, label="hang at front")]
-                              if cfg.front_hold_s > 0 else []) + [lay]
+        phases = [Move(_plan(motion, motion.planner, [q_high, q_front], cfg.swing_blend), "swing"),
+                  Move(_plan(motion, slow, [q_front, *q_lay], cfg.swing_blend), "lay down",
+                       replan=lambda q_now: _plan(motion, slow, [q_now, *q_lay], cfg.swing_blend))]
     else:
-        phases = [Move(_plan(motion, motion.planner, [q_high, *q_to_front, *q_lay], cfg.swing_blend), "swing")]
+        phases = [Move(_plan(motion, motion.planner, [q_high, q_front, *q_lay], cfg.swing_blend), "swing")]
     last = phases[-1].trajectory
     q_low = last.positions_at(last.duration_s)
     return phases + release_and_retreat(motion, q_low, _ARMS, q_home, cfg.grasp).phases
@@ -139,7 +104,7 @@ def _plan(motion: MotionPlanner, planner, waypoints: list, blend: bool):
 
 
 def plan_swing(motion: MotionPlanner, q_now: np.ndarray, width_m: float, q_home: np.ndarray,
-               cfg: FlingConfig, hang_m: float = float("nan")) -> list:
+               cfg: FlingConfig) -> list:
     """From the stretched pose: lift clear, swing forward, down and back through the lay-down
     points, release, retreat.
 
@@ -147,34 +112,9 @@ def plan_swing(motion: MotionPlanner, q_now: np.ndarray, width_m: float, q_home:
     up at the front); it cannot throw it flat. So the tools come down near the front, where the
     cloth's far edge lands, and then go back low, laying the rest of it out behind them.
     """
-    q_high, q_front, *q_lay = _swing_waypoints(motion, q_now, width_m, cfg, hang_m)
+    q_high, q_front, *q_lay = _swing_waypoints(motion, q_now, width_m, cfg)
     lift = [move(motion, q_now, [q_high], "lift clear of table"), Hold(cfg.hang_s, until_settled=False, label="hang")]
-    return lift + _swing_and_release(motion, q_high, [q_front], q_lay, q_home, cfg)
-
-
-class MeasureHangThenSwing:
-    """Once lifted: the front camera says how far the cloth hangs below the tools (``StretchLog.
-    hang_m``); the swing and lay-down are planned from that (``swing_profile_m``)."""
-
-    label = "measure hang, plan swing"
-
-    def __init__(self, motion: MotionPlanner, cfg: FlingConfig, width_m: float, q_home: np.ndarray,
-                 log: StretchLog, hang_cfg: HangConfig = HangConfig()):
-        self.motion, self.cfg, self.width_m, self.q_home = motion, cfg, width_m, q_home
-        self.log, self.hang_cfg = log, hang_cfg
-
-    def start(self, backend):
-        q = backend.joint_positions_rad()
-        tools = self.motion.tool_positions_m(q)
-        frame = backend.capture(self.cfg.front_camera)
-        self.log.hang_m = measure_hang(frame, tools["left"], tools["right"], self.hang_cfg).hang_m
-        q_start, q_front, *q_lay = _swing_waypoints(self.motion, q, self.width_m, self.cfg, self.log.hang_m)
-        # The swing starts where the lift ended; its first point is lower with swing_clearance_m.
-        q_to_front = [q_start, q_front] if self.motion.tool_distance_m(q, q_start) > 1e-3 else [q_front]
-        return _swing_and_release(self.motion, q, q_to_front, q_lay, self.q_home, self.cfg)
-
-    def done(self, backend):
-        return True
+    return lift + _swing_and_release(motion, q_high, q_front, q_lay, q_home, cfg)
 
 
 class StretchUntilTaut:
@@ -315,10 +255,7 @@ def plan_fling(motion: MotionPlanner, inputs: SkillInputs, cfg: FlingConfig = Fl
     stretch = StretchUntilTaut(motion, cfg, width0, cfg.start_y_m, cfg.lift_height_m, log=log)
 
     def swing_from_here(backend):
-        q = backend.joint_positions_rad()
-        if not cfg.lays_from_hang:
-            return plan_swing(motion, q, stretch.width_m, inputs.q_start_rad, cfg)
-        return _lift(motion, q, stretch.width_m, cfg) + [MeasureHangThenSwing(motion, cfg, stretch.width_m, inputs.q_start_rad, stretch.log)]
+        return plan_swing(motion, backend.joint_positions_rad(), stretch.width_m, inputs.q_start_rad, cfg)
 
     phases = pickup + [stretch, Replan(swing_from_here, label="plan swing")]
     return FlingPlan(phases, {a: tuple(g[0]) for a, g in grasp.items()},

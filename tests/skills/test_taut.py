@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from kinematics.errors import ConfigError, PerceptionError
-from skills.taut import HangConfig, SagConfig, measure_hang, measure_sag
+from kinematics.errors import PerceptionError
+from skills.taut import SagConfig, measure_sag
 from skills_testkit import front_camera, hanging_sheet_frame, rope_sag_m
 
 A, B = np.array([-0.2, 0.0, 0.45]), np.array([0.2, 0.0, 0.45])
@@ -43,34 +43,3 @@ def test_tools_out_of_view_or_bad_input_raise():
         measure_sag(frame, [np.nan, 0, 0], B)
     with pytest.raises(PerceptionError, match="behind"):
         measure_sag(frame, A - [0, 3, 0], B)
-
-
-@pytest.mark.parametrize("drop_m", [0.25, 0.35])
-def test_measured_hang_is_the_sheets_lowest_point_below_the_tools(drop_m):
-    a, b = A + [0, 0, 0.15], B + [0, 0, 0.15]
-    frame = hanging_sheet_frame(front_camera(), a, b, 0.5, drop_m=drop_m)
-    m = measure_hang(frame, a, b)
-    # The sheet's lowest point is under the middle of its sagging top edge.
-    assert m.hang_m == pytest.approx(rope_sag_m(0.4, 0.5) + drop_m, abs=0.01)
-    assert m.bottom_z_m == pytest.approx(0.6 - m.hang_m)
-    assert m.cloth_pixels > 1000
-
-
-def test_cloth_pixels_at_table_height_do_not_count_as_hanging_cloth():
-    # A sheet reaching below the table plane (z < 0) is cut there: its bottom reads as the table
-    # top plus HangConfig.above_table_m, never lower.
-    frame = hanging_sheet_frame(front_camera(), A, B, 0.5, drop_m=0.5)
-    m = measure_hang(frame, A, B, HangConfig(above_table_m=0.015))
-    assert 0.015 <= m.bottom_z_m < 0.03
-    frame.depth_m[:] = 3.0
-    assert np.isnan(measure_hang(frame, A, B).hang_m)
-
-
-def test_hang_config_and_input_are_checked():
-    with pytest.raises(ConfigError, match="percentile"):
-        HangConfig(bottom_percentile=60)
-    frame = hanging_sheet_frame(front_camera(), A, B, 0.5)
-    with pytest.raises(PerceptionError, match="finite"):
-        measure_hang(frame, [np.nan, 0, 0], B)
-    with pytest.raises(PerceptionError, match="view"):
-        measure_hang(frame, A + [5, 0, 0], B + [6, 0, 0])
