@@ -2,7 +2,9 @@
 
 Material defaults are the measured ones from the project's pybullet fact sheet: with
 ``springDampingAllDirections=1`` (pybullet's own examples) the sheet behaves like cardboard, and
-elastic springs are explicit, so stiffer springs need a higher physics rate.
+elastic springs are explicit, so stiffer springs need a higher physics rate. The spring constants
+are the material's at the garment kind's default mesh edge; a finer or coarser mesh loads them
+scaled (``sim.material``) so it is the same material, not stiffer-bending or floppier cloth.
 """
 from __future__ import annotations
 
@@ -16,12 +18,16 @@ import pybullet as p
 from kinematics.errors import ConfigError
 from sim.errors import ClothUnstable
 from sim.garments import GarmentMesh
+from sim.material import MaterialScaling, SpringConstants, reference_edge_m, spring_constants
 
 
 @dataclass(frozen=True)
 class ClothParams:
     """Mass-spring material and contact settings of one loaded garment.
 
+    ``elastic_stiffness`` (N/m), ``damping_stiffness`` (N s/m) and ``bending_stiffness`` (N/m) are
+    per-spring constants AT THE REFERENCE EDGE (``sim.material.reference_edge_m``: the default
+    mesh of the garment kind); ``springs_for`` gives what a mesh of another edge loads.
     ``self_collision`` is fixed at load time (pybullet cannot change it later); it is needed only
     where layers must not pass through each other (tucked sleeves, folds), and costs speed.
     ``collision_margin_m`` must stay below ~0.3 x the mesh edge when self-collision is on."""
@@ -42,6 +48,10 @@ class ClothParams:
         if self.bending_stiffness < 0:
             raise ConfigError(f"ClothParams.bending_stiffness must be >= 0, got {self.bending_stiffness}")
 
+    def springs_for(self, mesh: GarmentMesh, scaling: MaterialScaling = MaterialScaling()) -> SpringConstants:
+        return spring_constants(self.elastic_stiffness, self.damping_stiffness, self.bending_stiffness,
+                                mesh.spec.edge_m, reference_edge_m(mesh.kind), scaling)
+
     def check_mesh(self, mesh: GarmentMesh) -> None:
         if self.self_collision and self.collision_margin_m > 0.3 * mesh.spec.edge_m:
             raise ConfigError(f"collision_margin_m={self.collision_margin_m} exceeds 0.3 x edge "
@@ -49,13 +59,17 @@ class ClothParams:
 
 
 class Cloth:
-    """One garment loaded into a pybullet client. Node i is mesh vertex i."""
+    """One garment loaded into a pybullet client. Node i is mesh vertex i. ``springs`` are the
+    constants actually loaded (``params`` scaled to the mesh edge by ``scaling``)."""
 
-    def __init__(self, client: int, mesh: GarmentMesh, params: ClothParams, obj_dir: Path | None = None):
+    def __init__(self, client: int, mesh: GarmentMesh, params: ClothParams, obj_dir: Path | None = None,
+                 scaling: MaterialScaling | None = None):
         params.check_mesh(mesh)
         self.client = client
         self.mesh = mesh
         self.params = params
+        self.scaling = scaling if scaling is not None else MaterialScaling()
+        self.springs = params.springs_for(mesh, self.scaling)
         # pybullet only loads soft bodies from files; the OBJ is a throwaway build product.
         self._tmp = None
         if obj_dir is None:
@@ -65,9 +79,9 @@ class Cloth:
         self.body_id = p.loadSoftBody(
             str(obj), basePosition=[0, 0, 0], scale=1.0, mass=mesh.spec.mass_kg,
             collisionMargin=params.collision_margin_m, useMassSpring=1, useBendingSprings=1,
-            useNeoHookean=0, springElasticStiffness=params.elastic_stiffness,
-            springDampingStiffness=params.damping_stiffness, springDampingAllDirections=0,
-            springBendingStiffness=params.bending_stiffness, frictionCoeff=params.friction,
+            useNeoHookean=0, springElasticStiffness=self.springs.elastic_n_per_m,
+            springDampingStiffness=self.springs.damping_n_s_per_m, springDampingAllDirections=0,
+            springBendingStiffness=self.springs.bending_n_per_m, frictionCoeff=params.friction,
             useFaceContact=1, useSelfCollision=int(params.self_collision),
             repulsionStiffness=params.repulsion_stiffness, physicsClientId=client)
         if self.body_id < 0:
