@@ -7,7 +7,9 @@
 - ``half``: from flat, fold edge flaps inward until coverage lies in ``half_coverage`` (the
   paper's S1 sweep starts its T-shirt at coverage 0.5);
 - ``tucked_sleeve`` (T-shirt only): one proxy lifts the body's side, another drags a sleeve cuff
-  under it, then the body is lowered; coverage >= ``tucked_min_coverage``.
+  under it, then the body is lowered; coverage >= ``tucked_min_coverage``. Seeds whose
+  ``tucked_max_attempts`` all miss get ``StateConfig.tucked_fallback`` attempts: one sleeve, a
+  lower lift, the cuff put inside the body's outline, and the sleeve must lie under the body.
 
 A state is a node array keyed by garment spec, cloth material, physics rate, state name, seed and
 generator version. Same seed -> same state, bit for bit, because every state is generated in a
@@ -44,6 +46,10 @@ STATES = ("flat", "crumpled", "mild", "tucked_sleeve", "half")
 # The random stream stays seeded by _RNG_STREAM so a change keeps the draws it does not touch.
 # v5 (T-shirt): tucked_sleeve gets tucked_max_attempts and keeps its best attempt.
 _GENERATOR_VERSION = MappingProxyType({"towel": 3, "tshirt": 5})
+# A state whose generation changed on its own gets its own version, so the kind's other states
+# (e.g. the T-shirt's crumpled piles, which take the longest to make) keep their cache keys.
+# tucked_sleeve 6: the fallback tuck after the v5 attempts miss (a seed they pass is unchanged).
+_STATE_VERSION = MappingProxyType({("tshirt", "tucked_sleeve"): 6})
 _RNG_STREAM = 1
 
 
@@ -77,6 +83,56 @@ class CrumpleConfig:
 
 
 @dataclass(frozen=True)
+class TuckFallbackConfig:
+    """The tuck tried after every regular tucked-sleeve attempt missed the coverage target.
+
+    Measured on the v5 attempts (seeds 0, 5, 12): tucking both sleeves never came near the target
+    (coverage 0.45-0.50), and a deep single tuck lost ~22 % of the *body's* area as well as the
+    sleeve's, because the side lifted 0.18 m and pulled inward lands in a standing crease (coverage
+    0.71-0.76). Lifting the side ``lift_m`` = 0.14 m straight up, putting the cuff ``into_body`` of
+    the way from the body's side edge to its centre and laying the side down ``lay_out`` of that
+    distance outward kept 86-91 % of the body (coverage 0.78-0.82 on seeds 2, 5, 12, both sides)
+    with 26-44 % of the sleeve's nodes under body nodes.
+    ``min_under_fraction``: an attempt whose sleeve slid back out (fewer of its nodes under the
+    body, see ``sleeve_under_fraction``) does not count as tucked, whatever its coverage."""
+
+    attempts: int = 4
+    into_body: tuple[float, float] = (0.5, 0.65)
+    lift_m: float = 0.14
+    lay_out: float = 0.3
+    min_under_fraction: float = 0.2
+
+    def __post_init__(self):
+        lo, hi = self.into_body
+        if self.attempts < 0 or not 0 <= lo <= hi <= 1 or self.lift_m <= 0 or self.lay_out < 0 \
+                or not 0 <= self.min_under_fraction <= 1:
+            raise ConfigError("TuckFallbackConfig needs attempts >= 0, 0 <= into_body lo <= hi <= 1, "
+                              f"lift_m > 0, lay_out >= 0, 0 <= min_under_fraction <= 1; got {self}")
+
+
+def sleeve_under_fraction(nodes_m: np.ndarray, flat_nodes_m: np.ndarray, spec: TShirtSpec, side: str,
+                          radius_m: float = 0.02) -> float:
+    """Fraction of one sleeve's nodes that lie under the body: a body node within ``radius_m`` in
+    xy above it. Sleeve nodes are those more than 5 cm outside the flat body's side, body nodes
+    those more than 3 cm inside it (the seams between stay out of both)."""
+    if side not in ("left", "right"):
+        raise UnknownName("sleeve side", side, ("left", "right"))
+    nodes, flat = np.asarray(nodes_m, dtype=float), np.asarray(flat_nodes_m, dtype=float)
+    if nodes.shape != flat.shape or nodes.ndim != 2 or nodes.shape[1] != 3:
+        raise ConfigError(f"nodes {nodes.shape} and flat nodes {flat.shape} must be the same (N, 3) shape")
+    half = spec.body_width_m / 2
+    sign = -1.0 if side == "left" else 1.0
+    body = np.flatnonzero(np.abs(flat[:, 0]) < half - 0.03)
+    sleeve = np.flatnonzero(sign * flat[:, 0] > half + 0.05)
+    if len(body) == 0 or len(sleeve) == 0:
+        raise ConfigError("flat nodes do not look like this T-shirt spec (no body or no sleeve nodes)")
+    d = np.linalg.norm(nodes[sleeve, None, :2] - nodes[None, body, :2], axis=2)
+    near = np.argmin(d, axis=1)
+    under = (d[np.arange(len(sleeve)), near] < radius_m) & (nodes[sleeve, 2] < nodes[body[near], 2])
+    return float(under.mean())
+
+
+@dataclass(frozen=True)
 class StateConfig:
     crumpled_max_coverage: float = 0.3
     mild_min_coverage: float = 0.7
@@ -84,6 +140,7 @@ class StateConfig:
     tucked_min_coverage: float = 0.75
     # Without self-collision (fourth session) 8 of the first 18 seeds reached 0.75 in 4 attempts.
     tucked_max_attempts: int = 10
+    tucked_fallback: TuckFallbackConfig = TuckFallbackConfig()
     half_coverage: tuple[float, float] = (0.42, 0.58)
     half_flaps: int = 3
     half_flap_m: tuple[float, float] = (0.2, 0.35)  # how far each flap's edge point is folded in
@@ -108,6 +165,8 @@ class StateConfig:
         for kind in ("towel", "tshirt"):
             if not isinstance(getattr(self, f"crumple_{kind}"), CrumpleConfig):
                 raise ConfigError(f"StateConfig.crumple_{kind} must be a CrumpleConfig")
+        if not isinstance(self.tucked_fallback, TuckFallbackConfig):
+            raise ConfigError("StateConfig.tucked_fallback must be a TuckFallbackConfig")
 
 
 @dataclass(frozen=True)
@@ -263,8 +322,26 @@ class StateGenerator:
                 return
             if best is None or cov > best[0]:
                 best = (cov, world.cloth_nodes_m())
-        # No attempt reached the target: keep the one closest to it, not merely the last.
-        world.set_cloth_state(best[1])
+        # Drawn only after every regular attempt missed, so a seed they pass keeps its state.
+        fb = self.config.tucked_fallback
+        tucked_best = None
+        for _ in range(fb.attempts):
+            self._flat(world, rng)
+            side = ("left", "right")[int(rng.integers(2))]
+            self._tuck_into_body(world, rng, side, fb)
+            self._settle(world)
+            cov = world.mesh_coverage()
+            nodes = world.cloth_nodes_m()
+            if sleeve_under_fraction(nodes, world.flat_nodes_m(), world.garment.spec, side) < fb.min_under_fraction:
+                continue
+            if cov >= self.config.tucked_min_coverage:
+                return
+            if tucked_best is None or cov > tucked_best[0]:
+                tucked_best = (cov, nodes)
+        # Nothing reached the target: keep the attempt closest to it, not merely the last,
+        # preferring one whose sleeve is under the body.
+        keep = tucked_best if tucked_best is not None else best
+        world.set_cloth_state(keep[1])
         self._settle(world)
 
     def _tuck(self, world, rng, side: str, deep: bool) -> None:
@@ -277,23 +354,39 @@ class StateGenerator:
         lift_node = int(np.argmin(np.linalg.norm(nodes - side_mid, axis=1)))
         frac = rng.uniform(0.45, 0.7) if deep else rng.uniform(0.2, 0.35)
         target = nodes[cuff] + (body_centre - nodes[cuff]) * frac
+        lifted = nodes[lift_node] + (body_centre - nodes[lift_node]) * 0.25 + [0, 0, 0.18]
+        back = nodes[lift_node] + [0, 0, 0.02]
+        self._tuck_motion(world, nodes, lift_node, lifted, cuff, target, back)
+
+    def _tuck_into_body(self, world, rng, side: str, fb: TuckFallbackConfig) -> None:
+        """The fallback tuck: the cuff goes inside the body's outline; the side is lifted straight
+        up (pulling it inward creased the body) and laid down slightly outward."""
+        kp = world.garment.keypoints
+        nodes = world.cloth_nodes_m()
+        cuff, waist, shoulder = kp[f"{side}_sleeve"], kp[f"{side}_waist"], kp[f"{side}_shoulder"]
+        body_centre = (nodes[kp["left_waist"]] + nodes[kp["right_shoulder"]]) / 2
+        side_mid = (nodes[waist] + nodes[shoulder]) / 2
+        lift_node = int(np.argmin(np.linalg.norm(nodes - side_mid, axis=1)))
+        target = side_mid + (body_centre - side_mid) * rng.uniform(*fb.into_body)
+        lifted = nodes[lift_node] + [0, 0, fb.lift_m]
+        back = nodes[lift_node] - (body_centre - nodes[lift_node]) * fb.lay_out + [0, 0, 0.02]
+        self._tuck_motion(world, nodes, lift_node, lifted, cuff, target, back)
+
+    def _tuck_motion(self, world, nodes, lift_node: int, lifted, cuff: int, target, back) -> None:
         body, sleeve = ProxyGripper(world, radius_m=0.03), ProxyGripper(world)
         try:
             body.grab_node(lift_node)
-            lifted = nodes[lift_node] + (body_centre - nodes[lift_node]) * 0.25 + [0, 0, 0.18]
             move_together(world, [(body, lifted)], 0.5)
             sleeve.grab_node(cuff)
             move_together(world, [(sleeve, nodes[cuff] + [0, 0, 0.03])], 0.2)
             move_together(world, [(sleeve, [target[0], target[1], 0.015])], 0.6)
             sleeve.release()
             world.step_physics(round(0.2 / world.physics_dt_s))
-            back = nodes[lift_node] + [0, 0, 0.02]
             move_together(world, [(body, back)], 0.5)
             body.release()
         finally:
             body.remove()
             sleeve.remove()
-
 
 
 class StateCache:
@@ -304,8 +397,12 @@ class StateCache:
 
     def key(self, world, name: str, seed: int) -> str:
         cfg = world.config
-        ident = json.dumps({"garment": asdict(cfg.garment), "cloth": asdict(cfg.cloth_params),
-                            "hz": cfg.physics_rate_hz, "v": _GENERATOR_VERSION[world.garment.kind]}, sort_keys=True, default=str)
+        fields = {"garment": asdict(cfg.garment), "cloth": asdict(cfg.cloth_params),
+                  "hz": cfg.physics_rate_hz, "v": _GENERATOR_VERSION[world.garment.kind]}
+        state_v = _STATE_VERSION.get((world.garment.kind, name))
+        if state_v is not None:  # only then, so every other state's key is what it was
+            fields["state_v"] = state_v
+        ident = json.dumps(fields, sort_keys=True, default=str)
         digest = hashlib.sha1(ident.encode()).hexdigest()[:12]
         return f"{world.garment.kind}_{digest}_{name}_{int(seed)}"
 
