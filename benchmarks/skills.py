@@ -17,6 +17,7 @@ import py_trees
 from py_trees.common import Status
 
 from kinematics.dls import DlsIK
+from kinematics.errors import FabricFoldError
 from kinematics.trajectory import TrajectoryPlanner
 from sim.garments import TowelSpec, TShirtSpec
 from sim.states import InitialStates
@@ -106,32 +107,77 @@ def _valid_line_grasp(world, a_m, b_m, reach_m: float = 0.70, min_gap_m: float =
     return in_reach and np.linalg.norm(pts[0, :2] - pts[1, :2]) >= min_gap_m
 
 
-def adjacent_corner_pair(world, prefer_long_edge: bool = False) -> tuple[str, str]:
-    """The adjacent towel corners that are best to grasp: a valid two-arm grasp if any pair is,
-    both uncovered if possible (a corner under another layer cannot be pinched from above), then
-    (with ``prefer_long_edge``) the pair on one of the towel's long edges, then the pair farthest
-    apart.
+# A hidden corner is grasped at the uncovered node nearest to it on the flat towel when that node is
+# at most this far from it (one mesh ring is 2.5 cm); farther, the pinch lands on another part of
+# the towel.
+CORNER_GRASP_OFFSET_M = 0.03
+
+
+def visible_nodes(world, frame=None, tol_m: float = 0.01) -> np.ndarray:
+    """(N,) bool: the cloth nodes the overhead camera sees (no other layer above them)."""
+    cam = world.camera("overhead")
+    frame = frame if frame is not None else world.capture("overhead")
+    nodes = world.cloth_nodes_m()
+    uv = np.rint(cam.project(nodes)).astype(int)
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < cam.width_px) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height_px)
+    seen = np.zeros(len(nodes), bool)
+    seen[inside] = np.abs(frame.depth_m[uv[inside, 1], uv[inside, 0]] - cam.depth_of(nodes[inside])) < tol_m
+    return seen
+
+
+def corner_grasp_points(world, frame=None) -> dict[str, tuple[np.ndarray, float]]:
+    """Per towel corner: (where to grasp it (m), how far that is from the corner on the flat towel (m)).
+
+    An uncovered corner is grasped where it is. A corner under another layer cannot be pinched
+    from above: its pixel shows the layer on top, and the gripper anchors that layer instead
+    (crumpled towel seeds 3, 5, 9 of the fling benchmark held nodes 12-25 cm from their corners and
+    hung folded). When an uncovered node lies within ``CORNER_GRASP_OFFSET_M`` of it on the flat
+    towel (the corner turned just under), that node is grasped instead; farther, no uncovered
+    point is the corner, and the corner's own position stays the grasp (the second number says how
+    far the nearest uncovered node was).
+    """
+    seen = visible_nodes(world, frame)
+    nodes, flat = world.cloth_nodes_m(), world.flat_nodes_m()
+    out = {}
+    for name in ("corner1", "corner2", "corner3", "corner4"):
+        i = world.garment.keypoints[name]
+        if seen[i] or not seen.any():
+            out[name] = (nodes[i], 0.0)
+            continue
+        d = np.where(seen, np.linalg.norm(flat[:, :2] - flat[i, :2], axis=1), np.inf)
+        j = int(np.argmin(d))
+        out[name] = (nodes[j] if d[j] <= CORNER_GRASP_OFFSET_M else nodes[i], float(d[j]))
+    return out
+
+
+def adjacent_corner_pair(world, prefer_long_edge: bool = False, grasps=None) -> tuple[str, str]:
+    """The first of ``ranked_corner_pairs``."""
+    return ranked_corner_pairs(world, prefer_long_edge, grasps)[0]
+
+
+def ranked_corner_pairs(world, prefer_long_edge: bool = False, grasps=None) -> list[tuple[str, str]]:
+    """The adjacent towel corner pairs, best to grasp first: a valid two-arm grasp if any pair is,
+    both graspable near the corner if possible (uncovered, or an uncovered node within
+    ``CORNER_GRASP_OFFSET_M``; ``grasps`` from ``corner_grasp_points``), then (with
+    ``prefer_long_edge``) the pair on one of the towel's long edges, then the pair farthest apart.
 
     Held by a short edge the towel hangs its long way down, and the hanging sim cloth narrows
     toward its free edge (towel seeds 2, 3, 6, 8 by a 0.4 m edge: the far corners 0.16-0.27 m
     apart when the swing starts; seeds 4, 7 by a 0.5 m edge: 0.37-0.45 m).
     """
-    kp = world.keypoint_positions_m()
-    cam, frame = world.camera("overhead"), world.capture("overhead")
+    grasps = grasps or corner_grasp_points(world)
     names = ("corner1", "corner2", "corner3", "corner4")
     flat, index = world.garment.vertices_m, world.garment.keypoints
 
-    def visible(n) -> int:
-        u, v = np.rint(cam.project(kp[n][None])[0]).astype(int)
-        if not (0 <= u < cam.width_px and 0 <= v < cam.height_px):
-            return 0
-        return int(abs(frame.depth_m[v, u] - cam.depth_of(kp[n][None])[0]) < 0.01)
+    def near(n) -> int:
+        return int(grasps[n][1] <= CORNER_GRASP_OFFSET_M)
 
     def rest_length_m(p) -> float:
         return round(float(np.linalg.norm(flat[index[p[0]]] - flat[index[p[1]]])), 3) if prefer_long_edge else 0.0
     pairs = [(names[i], names[(i + 1) % 4]) for i in range(4)]
-    return max(pairs, key=lambda p: (_valid_line_grasp(world, kp[p[0]], kp[p[1]]), visible(p[0]) + visible(p[1]),
-                                     rest_length_m(p), np.linalg.norm(kp[p[0]] - kp[p[1]])))
+    return sorted(pairs, reverse=True, key=lambda p: (_valid_line_grasp(world, grasps[p[0]][0], grasps[p[1]][0]),
+                                                      near(p[0]) + near(p[1]), rest_length_m(p),
+                                                      np.linalg.norm(grasps[p[0]][0] - grasps[p[1]][0])))
 
 
 @dataclass(frozen=True)
@@ -207,25 +253,37 @@ def grasp_spread_m(world, held: dict, keypoints) -> float:
 
 
 def fling_trial(garment: str, seed: int, rig: Rig | None = None, config=None,
-                prefer_long_edge: bool = False) -> FlingTrial:
+                prefer_long_edge: bool = False, exact_corners: bool = False) -> FlingTrial:
     """One fling from the crumpled state ``seed``: towel by two adjacent corners
-    (``adjacent_corner_pair``), T-shirt by its shoulders; ``config`` a ``FlingConfig`` (default
-    when None)."""
+    (``adjacent_corner_pair``; a covered corner at its nearest uncovered node, or with
+    ``exact_corners`` at the corner's own position whatever lies on top), T-shirt by its
+    shoulders; ``config`` a ``FlingConfig`` (default when None)."""
     from skills.fling import Fling
     rig = rig or make_rig(garment)
     try:
         st = InitialStates().apply(rig.world, "crumpled", seed)
         kp = rig.world.keypoint_positions_m()
         if garment == "towel":
-            a, b = adjacent_corner_pair(rig.world, prefer_long_edge)
+            corners = ("corner1", "corner2", "corner3", "corner4")
+            grasps = ({n: (kp[n], 0.0) for n in corners} if exact_corners else corner_grasp_points(rig.world))
+            points = {n: g[0] for n, g in grasps.items()}
+            pairs = ranked_corner_pairs(rig.world, prefer_long_edge, grasps)
         else:
-            a, b = "left_shoulder", "right_shoulder"
-        observe(rig.world)
-        py_trees.blackboard.Blackboard.set("/params/fling", line_params(rig.world, kp[a], kp[b]))
+            points, pairs = kp, [("left_shoulder", "right_shoulder")]
         held = _note_held_nodes(rig.world)
         speeds = _note_tool_speeds(rig.world)
-        leaf = Fling("fling", "/params/fling", config)
-        status, res, wall = run_leaf(leaf, rig)
+        q0 = rig.world.joint_positions_rad()
+        for a, b in pairs:
+            # A pair whose plan is refused (nothing moved) falls back to the next one, as the
+            # executive's grasp recovery does: the ranking's validity mask is only reach and gap
+            # (towel seed 9's first pair collided the wrists, -53 mm, during the pickup).
+            observe(rig.world)
+            py_trees.blackboard.Blackboard.set("/params/fling", line_params(rig.world, points[a], points[b]))
+            leaf = Fling("fling", "/params/fling", config)
+            status, res, wall = run_leaf(leaf, rig)
+            moved = not np.allclose(rig.world.joint_positions_rad(), q0, atol=1e-6)
+            if status == Status.SUCCESS or moved or not res.reason.startswith(("clearance", "unreachable")):
+                break
         log = leaf.stretch_log
         return FlingTrial(seed, st.coverage, rig.world.mesh_coverage(), status.name, res.reason,
                           leaf.max_tracking_error_m, log.widths_m[-1] if log.widths_m else float("nan"),
@@ -493,6 +551,9 @@ def main(argv=None) -> None:
     ap.add_argument("--towel-pair", choices=("farthest", "long-edge"), default="long-edge",
                     help="fling: which adjacent towel corners (see adjacent_corner_pair)")
     ap.add_argument("--fling-garments", default="towel,tshirt", help="fling: comma-separated garments")
+    ap.add_argument("--towel-grasp", choices=("uncovered", "exact"), default="uncovered",
+                    help="fling: a covered towel corner grasped at its nearest uncovered node (default) or at "
+                         "the corner's own position, whatever layer lies on top")
     args = ap.parse_args(argv)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     if args.only in ("", "plan"):
@@ -514,7 +575,8 @@ def main(argv=None) -> None:
         for garment in args.fling_garments.split(","):
             trials = []
             for s in seeds:  # each line as its trial ends: a T-shirt trial takes ~1 min
-                t = fling_trial(garment, s, prefer_long_edge=args.towel_pair == "long-edge")
+                t = fling_trial(garment, s, prefer_long_edge=args.towel_pair == "long-edge",
+                                exact_corners=args.towel_grasp == "exact")
                 trials.append(t)
                 print(f"fling {garment} seed {t.seed} ({'-'.join(t.pair)}): coverage {t.coverage_before:.3f} -> {t.coverage_after:.3f} "
                       f"[{t.status} {t.reason}] stretch {t.stretch_width_m:.2f} m ({t.stretch_reason}) "
@@ -525,7 +587,8 @@ def main(argv=None) -> None:
                   f"{np.mean([t.coverage_after for t in trials]):.3f} over {len(trials)} seeds; "
                   f"max tracking error {max(t.max_tracking_error_m for t in trials) * 1000:.1f} mm; "
                   f"{sum(t.reached_swing for t in trials)}/{len(trials)} reached the swing"
-                  + (f" (towel pair rule: {args.towel_pair})" if garment == "towel" else ""))
+                  + (f" (towel pair rule: {args.towel_pair}, covered corners: {args.towel_grasp})"
+                     if garment == "towel" else ""))
             clean = [t for t in trials if t.grasp_spread_m <= FLING_CLEAN_SPREAD_M]
             if clean:
                 print(f"fling {garment}, grasps within {FLING_CLEAN_SPREAD_M * 100:.0f} cm of the keypoints "

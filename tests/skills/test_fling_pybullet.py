@@ -26,9 +26,11 @@ def test_fling_of_a_crumpled_towel_by_adjacent_corners_lays_it_out_and_tracks_th
 
 
 def test_fling_of_a_towel_grasped_with_a_second_layer_still_spreads_it():
-    # Seed 9: one gripper's pinch also holds nodes 25 cm away on the flat mesh (another layer of
-    # the pile), so the towel hangs folded and cannot fling open: 0.09 -> 0.48 (either lay-down speed).
-    t = fling_trial("towel", 9)
+    # Seed 9 grasped at its corners' own pixels (corner1 lies under another layer): one gripper's
+    # pinch holds nodes 25 cm away on the flat mesh, so the towel hangs folded and cannot fling
+    # open: 0.09 -> 0.48 (either lay-down speed). The benchmark's default grasps a covered corner
+    # at its nearest uncovered node instead.
+    t = fling_trial("towel", 9, exact_corners=True)
     assert t.status == "SUCCESS", t
     assert t.grasp_spread_m > FLING_CLEAN_SPREAD_M, t
     assert t.coverage_after >= t.coverage_before + 0.2, t
