@@ -49,7 +49,9 @@ _GENERATOR_VERSION = MappingProxyType({"towel": 3, "tshirt": 5})
 # A state whose generation changed on its own gets its own version, so the kind's other states
 # (e.g. the T-shirt's crumpled piles, which take the longest to make) keep their cache keys.
 # tucked_sleeve 6: the fallback tuck after the v5 attempts miss (a seed they pass is unchanged).
-_STATE_VERSION = MappingProxyType({("tshirt", "tucked_sleeve"): 6})
+# tucked_sleeve 7: every attempt also needs tucked_min_under_fraction of a sleeve under the body
+# (v5 states whose sleeve lay beside or on the body now come from a later attempt or the fallback).
+_STATE_VERSION = MappingProxyType({("tshirt", "tucked_sleeve"): 7})
 _RNG_STREAM = 1
 
 
@@ -92,22 +94,18 @@ class TuckFallbackConfig:
     0.71-0.76). Lifting the side ``lift_m`` = 0.14 m straight up, putting the cuff ``into_body`` of
     the way from the body's side edge to its centre and laying the side down ``lay_out`` of that
     distance outward kept 86-91 % of the body (coverage 0.78-0.82 on seeds 2, 5, 12, both sides)
-    with 26-44 % of the sleeve's nodes under body nodes.
-    ``min_under_fraction``: an attempt whose sleeve slid back out (fewer of its nodes under the
-    body, see ``sleeve_under_fraction``) does not count as tucked, whatever its coverage."""
+    with 26-44 % of the sleeve's nodes under body nodes."""
 
     attempts: int = 4
     into_body: tuple[float, float] = (0.5, 0.65)
     lift_m: float = 0.14
     lay_out: float = 0.3
-    min_under_fraction: float = 0.2
 
     def __post_init__(self):
         lo, hi = self.into_body
-        if self.attempts < 0 or not 0 <= lo <= hi <= 1 or self.lift_m <= 0 or self.lay_out < 0 \
-                or not 0 <= self.min_under_fraction <= 1:
+        if self.attempts < 0 or not 0 <= lo <= hi <= 1 or self.lift_m <= 0 or self.lay_out < 0:
             raise ConfigError("TuckFallbackConfig needs attempts >= 0, 0 <= into_body lo <= hi <= 1, "
-                              f"lift_m > 0, lay_out >= 0, 0 <= min_under_fraction <= 1; got {self}")
+                              f"lift_m > 0, lay_out >= 0; got {self}")
 
 
 def sleeve_under_fraction(nodes_m: np.ndarray, flat_nodes_m: np.ndarray, spec: TShirtSpec, side: str,
@@ -140,6 +138,9 @@ class StateConfig:
     tucked_min_coverage: float = 0.75
     # Without self-collision (fourth session) 8 of the first 18 seeds reached 0.75 in 4 attempts.
     tucked_max_attempts: int = 10
+    # A sleeve "tucked" with fewer of its nodes under the body slid back out (or lay beside it):
+    # 3 of v5's first 18 states that passed the coverage target had none under the body.
+    tucked_min_under_fraction: float = 0.2
     tucked_fallback: TuckFallbackConfig = TuckFallbackConfig()
     half_coverage: tuple[float, float] = (0.42, 0.58)
     half_flaps: int = 3
@@ -165,6 +166,8 @@ class StateConfig:
         for kind in ("towel", "tshirt"):
             if not isinstance(getattr(self, f"crumple_{kind}"), CrumpleConfig):
                 raise ConfigError(f"StateConfig.crumple_{kind} must be a CrumpleConfig")
+        if not 0 <= self.tucked_min_under_fraction <= 1:
+            raise ConfigError(f"StateConfig.tucked_min_under_fraction must be in [0, 1], got {self.tucked_min_under_fraction}")
         if not isinstance(self.tucked_fallback, TuckFallbackConfig):
             raise ConfigError("StateConfig.tucked_fallback must be a TuckFallbackConfig")
 
@@ -308,7 +311,7 @@ class StateGenerator:
     def _tucked_sleeve(self, world, rng) -> None:
         if not isinstance(world.garment.spec, TShirtSpec):
             raise UnknownName("initial state for a towel", "tucked_sleeve", states_for("towel"))
-        best = None
+        best = None  # (coverage, nodes) of the best attempt with a sleeve under the body
         for _ in range(self.config.tucked_max_attempts):
             self._flat(world, rng)
             sides = ["left", "right"]
@@ -316,33 +319,38 @@ class StateGenerator:
             chosen = sides if both else [sides[int(rng.integers(2))]]
             for side in chosen:
                 self._tuck(world, rng, side, deep=not both)
-            self._settle(world)
-            cov = world.mesh_coverage()
-            if cov >= self.config.tucked_min_coverage:
+            if self._keep_tucked(world, chosen, best):
                 return
-            if best is None or cov > best[0]:
-                best = (cov, world.cloth_nodes_m())
+            best = self._better(world, chosen, best)
         # Drawn only after every regular attempt missed, so a seed they pass keeps its state.
         fb = self.config.tucked_fallback
-        tucked_best = None
         for _ in range(fb.attempts):
             self._flat(world, rng)
             side = ("left", "right")[int(rng.integers(2))]
             self._tuck_into_body(world, rng, side, fb)
-            self._settle(world)
-            cov = world.mesh_coverage()
-            nodes = world.cloth_nodes_m()
-            if sleeve_under_fraction(nodes, world.flat_nodes_m(), world.garment.spec, side) < fb.min_under_fraction:
-                continue
-            if cov >= self.config.tucked_min_coverage:
+            if self._keep_tucked(world, [side], best):
                 return
-            if tucked_best is None or cov > tucked_best[0]:
-                tucked_best = (cov, nodes)
-        # Nothing reached the target: keep the attempt closest to it, not merely the last,
-        # preferring one whose sleeve is under the body.
-        keep = tucked_best if tucked_best is not None else best
-        world.set_cloth_state(keep[1])
+            best = self._better(world, [side], best)
+        # Nothing reached the target: keep the tucked attempt closest to it, not merely the last.
+        if best is not None:
+            world.set_cloth_state(best[1])
+            self._settle(world)
+
+    def _keep_tucked(self, world, sides, best) -> bool:
+        """Settle; True if this attempt is a tucked sleeve on coverage target."""
         self._settle(world)
+        return self._tucked(world, sides) and world.mesh_coverage() >= self.config.tucked_min_coverage
+
+    def _tucked(self, world, sides) -> bool:
+        nodes, flat = world.cloth_nodes_m(), world.flat_nodes_m()
+        return max(sleeve_under_fraction(nodes, flat, world.garment.spec, s) for s in sides) \
+            >= self.config.tucked_min_under_fraction
+
+    def _better(self, world, sides, best):
+        cov = world.mesh_coverage()
+        if self._tucked(world, sides) and (best is None or cov > best[0]):
+            return cov, world.cloth_nodes_m()
+        return best
 
     def _tuck(self, world, rng, side: str, deep: bool) -> None:
         kp = world.garment.keypoints
