@@ -25,7 +25,7 @@ import numpy as np
 
 from kinematics.errors import FabricFoldError
 from sim.errors import ClothUnstable
-from sim.garments import GarmentSpec, TowelSpec, TShirtSpec
+from sim.garments import GarmentSpec, TowelSpec, TShirtSpec, make_mesh
 from sim.proxy import ProxyGripper, move_together
 from sim.scripted import ScriptedArms
 from sim.coverage import camera_coverage
@@ -252,6 +252,10 @@ def run_resolution(kinds, trials: int, episodes=("place", "fling")) -> bool:
         finals = {}
         for scale, label in ((1.0, "default mesh"), (0.5, "2x finer mesh")):
             cfg = WorldConfig(garment=_spec(kind, scale), physics_hz=480.0 if scale < 1 else None)
+            k = cfg.cloth_params.springs_for(make_mesh(cfg.garment))
+            print(f"  {kind:6s} {label:14s} edge {cfg.garment.edge_m * 1000:.1f} mm loads springs: elastic "
+                  f"{k.elastic_n_per_m:g} N/m, damping {k.damping_n_s_per_m:g} N s/m, bending {k.bending_n_per_m:g} N/m "
+                  "(sim.material)", flush=True)
             for seed in range(trials):
                 if "place" in episodes:
                     r = place_episode(cfg, seed, label)
