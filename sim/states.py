@@ -86,7 +86,8 @@ class CrumpleConfig:
 
 @dataclass(frozen=True)
 class TuckFallbackConfig:
-    """The tuck tried after every regular tucked-sleeve attempt missed the coverage target.
+    """The tuck tried after every regular tucked-sleeve attempt missed (coverage or sleeve under
+    the body).
 
     Measured on the v5 attempts (seeds 0, 5, 12): tucking both sleeves never came near the target
     (coverage 0.45-0.50), and a deep single tuck lost ~22 % of the *body's* area as well as the
@@ -319,7 +320,7 @@ class StateGenerator:
             chosen = sides if both else [sides[int(rng.integers(2))]]
             for side in chosen:
                 self._tuck(world, rng, side, deep=not both)
-            if self._keep_tucked(world, chosen, best):
+            if self._keep_tucked(world, chosen):
                 return
             best = self._better(world, chosen, best)
         # Drawn only after every regular attempt missed, so a seed they pass keeps its state.
@@ -328,7 +329,7 @@ class StateGenerator:
             self._flat(world, rng)
             side = ("left", "right")[int(rng.integers(2))]
             self._tuck_into_body(world, rng, side, fb)
-            if self._keep_tucked(world, [side], best):
+            if self._keep_tucked(world, [side]):
                 return
             best = self._better(world, [side], best)
         # Nothing reached the target: keep the tucked attempt closest to it, not merely the last.
@@ -336,7 +337,7 @@ class StateGenerator:
             world.set_cloth_state(best[1])
             self._settle(world)
 
-    def _keep_tucked(self, world, sides, best) -> bool:
+    def _keep_tucked(self, world, sides) -> bool:
         """Settle; True if this attempt is a tucked sleeve on coverage target."""
         self._settle(world)
         return self._tucked(world, sides) and world.mesh_coverage() >= self.config.tucked_min_coverage
@@ -352,7 +353,9 @@ class StateGenerator:
             return cov, world.cloth_nodes_m()
         return best
 
-    def _tuck(self, world, rng, side: str, deep: bool) -> None:
+    @staticmethod
+    def _side(world, side: str):
+        """(nodes, cuff node, body centre, middle of the body's side, node to lift there)."""
         kp = world.garment.keypoints
         nodes = world.cloth_nodes_m()
         cuff, waist, shoulder = kp[f"{side}_sleeve"], kp[f"{side}_waist"], kp[f"{side}_shoulder"]
@@ -360,6 +363,10 @@ class StateGenerator:
         # Lift the body's side between waist and shoulder so the sleeve can slide beneath it.
         side_mid = (nodes[waist] + nodes[shoulder]) / 2
         lift_node = int(np.argmin(np.linalg.norm(nodes - side_mid, axis=1)))
+        return nodes, cuff, body_centre, side_mid, lift_node
+
+    def _tuck(self, world, rng, side: str, deep: bool) -> None:
+        nodes, cuff, body_centre, _, lift_node = self._side(world, side)
         frac = rng.uniform(0.45, 0.7) if deep else rng.uniform(0.2, 0.35)
         target = nodes[cuff] + (body_centre - nodes[cuff]) * frac
         lifted = nodes[lift_node] + (body_centre - nodes[lift_node]) * 0.25 + [0, 0, 0.18]
@@ -369,12 +376,7 @@ class StateGenerator:
     def _tuck_into_body(self, world, rng, side: str, fb: TuckFallbackConfig) -> None:
         """The fallback tuck: the cuff goes inside the body's outline; the side is lifted straight
         up (pulling it inward creased the body) and laid down slightly outward."""
-        kp = world.garment.keypoints
-        nodes = world.cloth_nodes_m()
-        cuff, waist, shoulder = kp[f"{side}_sleeve"], kp[f"{side}_waist"], kp[f"{side}_shoulder"]
-        body_centre = (nodes[kp["left_waist"]] + nodes[kp["right_shoulder"]]) / 2
-        side_mid = (nodes[waist] + nodes[shoulder]) / 2
-        lift_node = int(np.argmin(np.linalg.norm(nodes - side_mid, axis=1)))
+        nodes, cuff, body_centre, side_mid, lift_node = self._side(world, side)
         target = side_mid + (body_centre - side_mid) * rng.uniform(*fb.into_body)
         lifted = nodes[lift_node] + [0, 0, fb.lift_m]
         back = nodes[lift_node] - (body_centre - nodes[lift_node]) * fb.lay_out + [0, 0, 0.02]
