@@ -150,15 +150,18 @@ def corner_grasp_points(world, frame=None) -> dict[str, tuple[np.ndarray, float]
     return out
 
 
-def adjacent_corner_pair(world, prefer_long_edge: bool = False, grasps=None) -> tuple[str, str]:
+def adjacent_corner_pair(world, prefer_long_edge: bool = False, grasps=None,
+                         near_m: float = CORNER_GRASP_OFFSET_M) -> tuple[str, str]:
     """The first of ``ranked_corner_pairs``."""
-    return ranked_corner_pairs(world, prefer_long_edge, grasps)[0]
+    return ranked_corner_pairs(world, prefer_long_edge, grasps, near_m)[0]
 
 
-def ranked_corner_pairs(world, prefer_long_edge: bool = False, grasps=None) -> list[tuple[str, str]]:
+def ranked_corner_pairs(world, prefer_long_edge: bool = False, grasps=None,
+                        near_m: float = CORNER_GRASP_OFFSET_M) -> list[tuple[str, str]]:
     """The adjacent towel corner pairs, best to grasp first: a valid two-arm grasp if any pair is,
-    both graspable near the corner if possible (uncovered, or an uncovered node within
-    ``CORNER_GRASP_OFFSET_M``; ``grasps`` from ``corner_grasp_points``), then (with
+    both graspable near the corner if possible (an uncovered node within ``near_m`` of it on the
+    flat towel; ``grasps`` from ``corner_grasp_points``; ``near_m = 0``: the corner itself
+    uncovered, the rule before covered corners were grasped one ring in), then (with
     ``prefer_long_edge``) the pair on one of the towel's long edges, then the pair farthest apart.
 
     Held by a short edge the towel hangs its long way down, and the hanging sim cloth narrows
@@ -170,7 +173,7 @@ def ranked_corner_pairs(world, prefer_long_edge: bool = False, grasps=None) -> l
     flat, index = world.garment.vertices_m, world.garment.keypoints
 
     def near(n) -> int:
-        return int(grasps[n][1] <= CORNER_GRASP_OFFSET_M)
+        return int(grasps[n][1] <= near_m)
 
     def rest_length_m(p) -> float:
         return round(float(np.linalg.norm(flat[index[p[0]]] - flat[index[p[1]]])), 3) if prefer_long_edge else 0.0
@@ -255,8 +258,9 @@ def grasp_spread_m(world, held: dict, keypoints) -> float:
 def fling_trial(garment: str, seed: int, rig: Rig | None = None, config=None,
                 prefer_long_edge: bool = False, exact_corners: bool = False) -> FlingTrial:
     """One fling from the crumpled state ``seed``: towel by two adjacent corners
-    (``adjacent_corner_pair``; a covered corner at its nearest uncovered node, or with
-    ``exact_corners`` at the corner's own position whatever lies on top), T-shirt by its
+    (``ranked_corner_pairs``; a covered corner at its nearest uncovered node, or with
+    ``exact_corners`` the earlier oracle: uncovered corners preferred, each grasped at its own
+    position whatever lies on top), T-shirt by its
     shoulders; ``config`` a ``FlingConfig`` (default when None)."""
     from skills.fling import Fling
     rig = rig or make_rig(garment)
@@ -265,9 +269,13 @@ def fling_trial(garment: str, seed: int, rig: Rig | None = None, config=None,
         kp = rig.world.keypoint_positions_m()
         if garment == "towel":
             corners = ("corner1", "corner2", "corner3", "corner4")
-            grasps = ({n: (kp[n], 0.0) for n in corners} if exact_corners else corner_grasp_points(rig.world))
-            points = {n: g[0] for n, g in grasps.items()}
-            pairs = ranked_corner_pairs(rig.world, prefer_long_edge, grasps)
+            grasps = corner_grasp_points(rig.world)
+            if exact_corners:
+                points = {n: kp[n] for n in corners}
+                pairs = ranked_corner_pairs(rig.world, prefer_long_edge, grasps, near_m=0.0)
+            else:
+                points = {n: g[0] for n, g in grasps.items()}
+                pairs = ranked_corner_pairs(rig.world, prefer_long_edge, grasps)
         else:
             points, pairs = kp, [("left_shoulder", "right_shoulder")]
         held = _note_held_nodes(rig.world)
