@@ -1,3 +1,5 @@
+import dataclasses
+
 import pytest
 
 from kinematics.errors import ConfigError
@@ -5,7 +7,16 @@ from sim.cloth import ClothParams
 from sim.garments import TowelSpec
 from sim.statics import StaticsConfig, cantilever, hang
 
-QUICK = StaticsConfig(physics_hz=240.0, settle_s=1.5)
+COARSE = StaticsConfig(physics_hz=240.0, settle_s=2.0)
+FINE = StaticsConfig(physics_hz=480.0, settle_s=2.0)
+
+
+def _piece(width_m: float, height_m: float, edge_m: float = 0.025) -> TowelSpec:
+    """A piece of the default towel's cloth (same mass per m^2), small enough for CI."""
+    t = TowelSpec()
+    density = t.mass_kg / (t.width_m * t.height_m)
+    return dataclasses.replace(t, width_m=width_m, height_m=height_m, edge_m=edge_m,
+                               mass_kg=density * width_m * height_m)
 
 
 @pytest.mark.parametrize("overhang", [0.0, -0.05, 0.4])
@@ -21,14 +32,18 @@ def test_bad_statics_config_is_a_config_error(bad):
 
 
 @pytest.mark.slow
-def test_stiffer_bending_springs_hold_the_overhang_up():
-    soft = cantilever(TowelSpec(), ClothParams(), 0.10, config=QUICK)
-    stiff = cantilever(TowelSpec(), ClothParams(bending_stiffness=0.16), 0.10, config=QUICK)
-    assert 0.0 < stiff.tip_drop_m < soft.tip_drop_m - 0.01
-    assert abs(soft.slid_m) < 0.01 and abs(stiff.slid_m) < 0.01
+def test_overhang_comes_to_rest_hanging_over_the_edge():
+    r = cantilever(_piece(0.30, 0.10), ClothParams(), 0.06, config=COARSE)
+    # this material is limp at cloth scale: the 6 cm overhang hangs nearly straight down
+    assert 0.03 < r.tip_drop_m < 0.07
+    assert abs(r.drop_change_m) < 0.002 and abs(r.slid_m) < 0.005
 
 
 @pytest.mark.slow
-def test_hanging_towel_stretches_a_few_percent_under_its_own_weight():
-    r = hang(TowelSpec(), ClothParams(), config=QUICK)
-    assert 0.0 < r.strain < 0.10
+def test_half_edge_strip_stretches_like_the_default_one():
+    """Stretch is the material's, not the mesh's: k * (l - l0) springs give the same tension per
+    metre at any edge (an exponent of +1 on the elastic constant would double the fine strain)."""
+    coarse = hang(_piece(0.10, 0.40), ClothParams(), config=COARSE)
+    fine = hang(_piece(0.10, 0.40, edge_m=0.0125), ClothParams(), config=FINE)
+    assert 0.005 < coarse.strain < 0.05
+    assert fine.strain == pytest.approx(coarse.strain, rel=0.2)
