@@ -2,8 +2,10 @@
 
     python -m benchmarks.sim                 # ms per physics step + scripted-episode real-time factor
     python -m benchmarks.sim --levers        # same episode with each speed lever switched off
-    python -m benchmarks.sim --resolution [--trials 5] [--episode place|fling]
+    python -m benchmarks.sim --resolution [--trials 5] [--episode place|fling] [--fork-dir DIR]
                                              # mean final coverage over seeded starts: default vs 2x finer mesh
+    python -m benchmarks.sim --replay DIR [--grasp-layer-spread 0.03]
+                                             # the fling episode's pick & place alone, from --fork-dir's states
     python -m benchmarks.sim --stability [--seeds 50] [--state crumpled] [--log run.jsonl]
                                              # explosions / fall-through over seeds (resumable log)
     python -m benchmarks.sim --agreement [--states 10]  # camera-mask vs mesh coverage per garment
@@ -23,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kinematics.errors import FabricFoldError
+from kinematics.errors import ConfigError, FabricFoldError
 from sim.errors import ClothUnstable
 from sim.garments import GarmentSpec, TowelSpec, TShirtSpec, make_mesh
 from sim.proxy import ProxyGripper, move_together
@@ -92,12 +94,94 @@ def _seeded_flat(w, seed: int | None) -> None:
         StateGenerator(StateConfig(fresh_process=False)).generate(w, "flat", seed)
 
 
+def _fling_then_settle(w, arms, kind: str, settle) -> None:
+    """Grasp two edge points, lift, fling forward and back down, release, settle."""
+    (kp_left, kp_right), _ = _EPISODE_POINTS[kind]
+    kp = w.keypoint_positions_m()
+    pl, pr = kp[kp_left], kp[kp_right]
+    arms.move({"left": pl + [0, 0, 0.08], "right": pr + [0, 0, 0.08]})
+    arms.move({"left": pl + [0, 0, 0.004], "right": pr + [0, 0, 0.004]})
+    caught = [w.close_gripper(a).caught_cloth for a in ("left", "right")]
+    if not all(caught):
+        raise FabricFoldError(f"episode grasp missed the cloth: {caught}")
+    half = 0.9 * abs(pr[0] - pl[0]) / 2
+    arms.move({"left": [-half, -0.15, 0.45], "right": [half, -0.15, 0.45]})
+    w.hold(0.3, until_settled=False)
+    while w.step():
+        pass
+    arms.move_through([{"left": [-half, 0.12, 0.42], "right": [half, 0.12, 0.42]},
+                       {"left": [-half, -0.10, 0.15], "right": [half, -0.10, 0.15]},
+                       {"left": [-half, -0.18, 0.06], "right": [half, -0.18, 0.06]}])
+    w.open_gripper("left")
+    w.open_gripper("right")
+    settle()
+
+
+@dataclass(frozen=True)
+class PickPlaceTrace:
+    """What one pick & place of the episode's keypoint did (coverage is the mesh's, Eq. 1)."""
+
+    caught_nodes: int
+    caught_rest_spread_m: float  # largest flat-cloth distance of a caught node from the picked node
+    coverage_before: float
+    coverage_lifted: float  # held 0.12 m over the goal
+    coverage_released: float  # right after the gripper opened 2 cm over the goal
+    coverage_final: float
+
+
+PLACE_GOALS = ("flat", "fitted")
+
+
+def fitted_flat_position_m(nodes_m: np.ndarray, flat_nodes_m: np.ndarray, node: int) -> np.ndarray:
+    """Where ``node`` lies on the flat garment moved rigidly (shift + yaw, least squares over all
+    nodes' xy) onto the cloth as it lies now: its flat position relative to the rest of the cloth."""
+    now, flat = np.asarray(nodes_m, dtype=float)[:, :2], np.asarray(flat_nodes_m, dtype=float)
+    c_now, c_flat = now.mean(axis=0), flat[:, :2].mean(axis=0)
+    u, _, vt = np.linalg.svd((flat[:, :2] - c_flat).T @ (now - c_now))
+    d = np.sign(np.linalg.det(u @ vt))  # a rotation, never a mirror image
+    rot = (u @ np.diag([1.0, d]) @ vt).T
+    return np.array([*(rot @ (flat[node, :2] - c_flat) + c_now), flat[node, 2]])
+
+
+def _pick_place_then_settle(w, arms, kind: str, settle, place_goal: str = "flat") -> PickPlaceTrace:
+    """Pick the episode's keypoint, carry it 0.12 m up to its goal, lower to 2 cm, release, settle.
+    ``place_goal``: ``"flat"`` its position on the flat garment in the world (the episode as it
+    always was; after a fling that left the towel shifted this pushes the corner into the cloth),
+    ``"fitted"`` its flat position relative to the cloth as it lies now (``fitted_flat_position_m``)."""
+    if place_goal not in PLACE_GOALS:
+        raise ConfigError(f"place_goal must be one of {PLACE_GOALS}, got {place_goal!r}")
+    _, kp_place = _EPISODE_POINTS[kind]
+    before = w.mesh_coverage()
+    node = w.garment.keypoints[kp_place]
+    pick = w.cloth_nodes_m()[node]
+    goal = w.flat_nodes_m()[node] if place_goal == "flat" else \
+        fitted_flat_position_m(w.cloth_nodes_m(), w.flat_nodes_m(), node)
+    arm = "right" if goal[0] >= 0 else "left"
+    arms.move({"left": [-0.35, 0.0, 0.3], "right": [0.35, 0.0, 0.3]})
+    arms.move({arm: pick + [0, 0, 0.08]})
+    arms.move({arm: pick + [0, 0, 0.004]})
+    if not w.close_gripper(arm).caught_cloth:
+        return PickPlaceTrace(0, 0.0, before, before, before, w.mesh_coverage())
+    held = list(w.held_nodes(arm))
+    flat = w.flat_nodes_m()
+    spread = float(np.linalg.norm(flat[held] - flat[node], axis=1).max())
+    arms.move({arm: pick + [0, 0, 0.12]})
+    arms.move({arm: goal + [0, 0, 0.12]})
+    lifted = w.mesh_coverage()
+    arms.move({arm: goal + [0, 0, 0.02]})
+    w.open_gripper(arm)
+    released = w.mesh_coverage()
+    settle()
+    return PickPlaceTrace(len(held), spread, before, lifted, released, w.mesh_coverage())
+
+
 def scripted_episode(config: WorldConfig, label: str = "default", early_settle: bool = True,
-                     start_seed: int | None = None) -> EpisodeResult:
+                     start_seed: int | None = None, fork_path: Path | None = None) -> EpisodeResult:
     """Flat start (``start_seed``: the seeded ``flat`` state); grasp two edge points, lift, fling
-    forward and back down, release, settle; pick a keypoint and place it at its flat position; settle."""
+    forward and back down, release, settle; pick a keypoint and place it at its flat position; settle.
+    ``fork_path``: save the cloth nodes (.npy) right after the fling's settle, so the pick & place
+    can be replayed from there (``replay_pick_place``) without re-running the fling."""
     kind = config.garment.kind
-    (kp_left, kp_right), kp_place = _EPISODE_POINTS[kind]
     with PybulletWorld(config) as w:
         arms = ScriptedArms(w)
         hold_s = 2.5
@@ -110,43 +194,32 @@ def scripted_episode(config: WorldConfig, label: str = "default", early_settle: 
 
         w.settle(1.0)
         t_wall, t_cpu, t_sim, steps0 = time.perf_counter(), time.process_time(), w.time_s(), w.n_physics_steps
-        kp = w.keypoint_positions_m()
-        pl, pr = kp[kp_left], kp[kp_right]
-        arms.move({"left": pl + [0, 0, 0.08], "right": pr + [0, 0, 0.08]})
-        arms.move({"left": pl + [0, 0, 0.004], "right": pr + [0, 0, 0.004]})
-        caught = [w.close_gripper(a).caught_cloth for a in ("left", "right")]
-        if not all(caught):
-            raise FabricFoldError(f"episode grasp missed the cloth: {caught}")
-        half = 0.9 * abs(pr[0] - pl[0]) / 2
-        arms.move({"left": [-half, -0.15, 0.45], "right": [half, -0.15, 0.45]})
-        w.hold(0.3, until_settled=False)
-        while w.step():
-            pass
-        arms.move_through([{"left": [-half, 0.12, 0.42], "right": [half, 0.12, 0.42]},
-                           {"left": [-half, -0.10, 0.15], "right": [half, -0.10, 0.15]},
-                           {"left": [-half, -0.18, 0.06], "right": [half, -0.18, 0.06]}])
-        w.open_gripper("left")
-        w.open_gripper("right")
-        settle()
+        _fling_then_settle(w, arms, kind, settle)
         cov_fling = w.mesh_coverage()
-        node = w.garment.keypoints[kp_place]
-        pick = w.cloth_nodes_m()[node]
-        goal = w.flat_nodes_m()[node]
-        arm = "right" if goal[0] >= 0 else "left"
-        arms.move({"left": [-0.35, 0.0, 0.3], "right": [0.35, 0.0, 0.3]})
-        arms.move({arm: pick + [0, 0, 0.08]})
-        arms.move({arm: pick + [0, 0, 0.004]})
-        if w.close_gripper(arm).caught_cloth:
-            arms.move({arm: pick + [0, 0, 0.12]})
-            arms.move({arm: goal + [0, 0, 0.12]})
-            arms.move({arm: goal + [0, 0, 0.02]})
-            w.open_gripper(arm)
-            settle()
+        if fork_path is not None:
+            np.save(fork_path, w.cloth_nodes_m())
+        _pick_place_then_settle(w, arms, kind, settle)
         problem = stability_problem(w.cloth_nodes_m(), max_sink_m=0.01)
         if problem:
             raise ClothUnstable(f"{kind} episode ended with {problem}")
         return EpisodeResult(kind, label, w.garment.n_nodes, w.time_s() - t_sim, time.perf_counter() - t_wall,
                              time.process_time() - t_cpu, w.n_physics_steps - steps0, cov_fling, w.mesh_coverage())
+
+
+def replay_pick_place(config: WorldConfig, nodes_m: np.ndarray, early_settle: bool = True,
+                      place_goal: str = "flat") -> PickPlaceTrace:
+    """The episode's pick & place alone, from cloth nodes saved after the fling (``fork_path``),
+    in a fresh world with the arms at home (they touch cloth only through grasp anchors)."""
+    with PybulletWorld(config) as w:
+        arms = ScriptedArms(w)
+        w.set_cloth_state(nodes_m)
+
+        def settle():
+            w.hold(2.5, until_settled=early_settle)
+            while w.step():
+                pass
+
+        return _pick_place_then_settle(w, arms, config.garment.kind, settle, place_goal)
 
 
 def _print_episode(r: EpisodeResult) -> None:
@@ -242,16 +315,59 @@ def _compare(what: str, coarse, fine, tolerance: float = 0.03) -> bool:
     return ok
 
 
-def run_resolution(kinds, trials: int, episodes=("place", "fling")) -> bool:
+def _resolution_config(kind: str, scale: float, **world) -> WorldConfig:
+    """The resolution benchmark's world for ``scale`` x the default edge (finer than default: 480 Hz)."""
+    return WorldConfig(garment=_spec(kind, scale), physics_hz=480.0 if scale < 1 else None, **world)
+
+
+def _fork_file(fork_dir: Path, kind: str, edge_m: float, seed: int) -> Path:
+    return Path(fork_dir) / f"{kind}_edge{edge_m * 1000:.2f}mm_seed{seed}.npy"
+
+
+def _parse_fork_file(path: Path) -> tuple[str, float, int]:
+    """(kind, edge scale against the default mesh, seed) of a ``_fork_file`` name."""
+    try:
+        kind, edge, seed = Path(path).stem.split("_")
+        if kind not in _EPISODE_POINTS:
+            raise KeyError(kind)
+        scale = float(edge.removeprefix("edge").removesuffix("mm")) / 1000 / _spec(kind).edge_m
+        return kind, scale, int(seed.removeprefix("seed"))
+    except (ValueError, KeyError) as e:
+        raise FabricFoldError(f"not a saved fling state name (towel_edge12.50mm_seed1.npy): {path}") from e
+
+
+def run_replay(fork_dir, layer_spread_m: float | None = None, place_goal: str = "flat") -> None:
+    """The fling episode's pick & place alone, from every cloth saved by ``--resolution --fork-dir``,
+    with what the grasp caught (``--grasp-layer-spread`` overrides ``WorldConfig.grasp_layer_spread_m``)."""
+    files = sorted(Path(fork_dir).glob("*_edge*mm_seed*.npy"))
+    if not files:
+        raise FabricFoldError(f"no saved fling states (*_edge*mm_seed*.npy) in {fork_dir}")
+    print(f"pick & place replayed from the cloth saved after the fling's settle ({fork_dir}); "
+          f"grasp layer spread {'default' if layer_spread_m is None else f'{layer_spread_m} m'}, "
+          f"place goal {place_goal}:", flush=True)
+    world = {} if layer_spread_m is None else {"grasp_layer_spread_m": layer_spread_m}
+    for f in files:
+        kind, scale, seed = _parse_fork_file(f)
+        cfg = _resolution_config(kind, scale, **world)
+        t = time.perf_counter()
+        r = replay_pick_place(cfg, np.load(f), place_goal=place_goal)
+        print(f"  {kind:6s} edge {cfg.garment.edge_m * 1000:4.1f} mm seed {seed}  caught {r.caught_nodes:3d} nodes, up to "
+              f"{r.caught_rest_spread_m * 100:4.1f} cm apart on the flat cloth  coverage before {r.coverage_before:.3f} "
+              f"lifted {r.coverage_lifted:.3f} released {r.coverage_released:.3f} final {r.coverage_final:.3f}  "
+              f"({time.perf_counter() - t:.0f} s wall)", flush=True)
+
+
+def run_resolution(kinds, trials: int, episodes=("place", "fling"), fork_dir=None) -> bool:
     """Mean final coverage over ``trials`` seeded flat starts, default mesh vs 2x finer (half the
-    edge, 480 Hz). The fling episode is chaotic (one trajectory says little), the corner place is not."""
+    edge, 480 Hz). The fling episode is chaotic (one trajectory says little), the corner place is not.
+    ``fork_dir``: save each fling episode's cloth after the fling's settle there (``run_replay``)."""
     print(f"coverage after the same episodes, {trials} seeded flat starts each: default mesh vs 2x finer "
           "(half the edge length, 480 Hz):", flush=True)
     all_ok = True
     for kind in kinds:
         finals = {}
         for scale, label in ((1.0, "default mesh"), (0.5, "2x finer mesh")):
-            cfg = WorldConfig(garment=_spec(kind, scale), physics_hz=480.0 if scale < 1 else None)
+            cfg = _resolution_config(kind, scale)
             k = cfg.cloth_params.springs_for(make_mesh(cfg.garment))
             print(f"  {kind:6s} {label:14s} edge {cfg.garment.edge_m * 1000:.1f} mm loads springs: elastic "
                   f"{k.elastic_n_per_m:g} N/m, damping {k.damping_n_s_per_m:g} N s/m, bending {k.bending_n_per_m:g} N/m "
@@ -263,7 +379,8 @@ def run_resolution(kinds, trials: int, episodes=("place", "fling")) -> bool:
                     print(f"  {kind:6s} {label:14s} place seed {seed}  nodes {r.nodes:4d}  coverage lifted "
                           f"{r.coverage_lifted:.3f} final {r.coverage_final:.3f}  ({r.wall_s:.0f} s wall)", flush=True)
                 if "fling" in episodes:
-                    e = scripted_episode(cfg, f"{label} seed {seed}", start_seed=seed)
+                    fork = None if fork_dir is None else _fork_file(fork_dir, kind, cfg.garment.edge_m, seed)
+                    e = scripted_episode(cfg, f"{label} seed {seed}", start_seed=seed, fork_path=fork)
                     finals.setdefault(("fling", scale), []).append(e.coverage_final)
                     _print_episode(e)
         for ep in episodes:
@@ -428,6 +545,11 @@ def main(argv=None) -> int:
     ap.add_argument("--seed-start", type=int, default=0)
     ap.add_argument("--state", action="append", dest="state_names", help="stability: only these states")
     ap.add_argument("--log", help="stability: JSON-lines log, one record per seed; resumes from it")
+    ap.add_argument("--fork-dir", help="resolution: save each fling episode's cloth after the fling's settle here")
+    ap.add_argument("--replay", metavar="DIR", help="replay the fling episode's pick & place from --fork-dir's states")
+    ap.add_argument("--grasp-layer-spread", type=float, default=None, help="replay: WorldConfig.grasp_layer_spread_m")
+    ap.add_argument("--place-goal", choices=PLACE_GOALS, default="flat",
+                    help="replay: the corner's flat position in the world (the episode's) or relative to the cloth now")
     ap.add_argument("--garment", choices=("towel", "tshirt", "both"), default="both")
     a = ap.parse_args(argv)
     kinds = ("towel", "tshirt") if a.garment == "both" else (a.garment,)
@@ -437,10 +559,15 @@ def main(argv=None) -> int:
         return 1 if run_agreement(kinds, a.states) > 0.03 else 0
     if a.drift:
         return 1 if run_drift(kinds, a.seeds or 10, a.seed_start) else 0
+    if a.replay:
+        run_replay(a.replay, a.grasp_layer_spread, a.place_goal)
+        return 0
     if a.levers:
         run_levers(kinds)
     elif a.resolution:
-        return 0 if run_resolution(kinds, a.trials, tuple(a.episode or ("place", "fling"))) else 1
+        if a.fork_dir:
+            Path(a.fork_dir).mkdir(parents=True, exist_ok=True)
+        return 0 if run_resolution(kinds, a.trials, tuple(a.episode or ("place", "fling")), a.fork_dir) else 1
     else:
         run_speed(kinds)
     return 0
