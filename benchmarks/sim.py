@@ -180,7 +180,17 @@ def scripted_episode(config: WorldConfig, label: str = "default", early_settle: 
     """Flat start (``start_seed``: the seeded ``flat`` state); grasp two edge points, lift, fling
     forward and back down, release, settle; pick a keypoint and place it at its flat position; settle.
     ``fork_path``: save the cloth nodes (.npy) right after the fling's settle, so the pick & place
-    can be replayed from there (``replay_pick_place``) without re-running the fling."""
+    can be replayed from there (``replay_pick_place``) without re-running the fling.
+
+    Why the 2x finer towel's pick & place loses more (sixth session, replays from seeds 1 and 3,
+    ``--replay``): (1) the fling leaves the towel shifted +y, 2.2-2.4 cm on the default mesh and
+    3.1-3.6 cm on the finer one, and the corner goes back to its flat position IN THE WORLD, i.e.
+    2.3 cm (default) / 2.9-3.8 cm (finer) into the cloth: the slack buckles (default loses a steady
+    0.011, 0.003-0.005 with ``place_goal="fitted"``; finer seed 3 0.060 -> 0.023); (2) the finer
+    mesh lands with the corner tucked under a flap (seed 1) or the far edge rolled (seed 3), which
+    the 2.5 cm mesh cannot form; the 2 cm pinch then holds the flap too (10 nodes up to 5.6 cm apart
+    on the flat cloth; with a 3 cm layer spread seed 1 loses 0.016, not 0.041). A real gripper
+    closing there would hold the flap as well, so neither is a world modelling fix."""
     kind = config.garment.kind
     with PybulletWorld(config) as w:
         arms = ScriptedArms(w)
