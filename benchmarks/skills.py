@@ -405,8 +405,22 @@ class DragTrial:
     place_status: str
 
 
+# Two upright grippers closer than this collide at the wrists on the way down (v7 tucked-sleeve
+# seeds 0, 2, 3, 5, 6, 7, 9: sleeve points 8-12 cm from the mask centre, every drag refused by the
+# clearance check; points 0.21-0.23 m apart planned).
+MIN_DRAG_GAP_M = 0.20
+
+
 def _tucked_grasp(world, frame, mask):
-    """Holder pixel at the mask centre; dragger at the outermost visible node of a tucked sleeve."""
+    """Holder pixel at the mask centre; dragger at the visible node of the tucked sleeve nearest
+    its cuff on the flat shirt among those at least ``MIN_DRAG_GAP_M`` from the centre (the
+    sleeve as far out as can be seen and grasped beside the holder), else the visible sleeve node
+    farthest from the centre.
+
+    The visible node nearest the cuff alone lay 8-12 cm from the centre on 7 of seeds 0-9 of the
+    v7 states (the sleeve under the body, a fold of it over the body): two grippers that close
+    collide. The farthest visible node alone is often the sleeve's root at the shoulder, and
+    dragging that pulled the body itself (seed 6: coverage 0.809 -> 0.592)."""
     from skills.geometry import mask_centroid_px
     g = world.garment
     nodes = world.cloth_nodes_m()
@@ -423,8 +437,13 @@ def _tucked_grasp(world, frame, mask):
     sleeve = sleeve[np.abs(flat[sleeve, 0]) > half_body + 0.01]
     seen = [i for i in sleeve if _visible(world, frame, nodes[i])]
     pool = seen if seen else list(sleeve)
-    drag_node = min(pool, key=lambda i: np.linalg.norm(flat[i] - cuff))
     centre_px = mask_centroid_px(mask)
+    centre = world.camera("overhead").pixel_ray_to_plane(np.asarray(centre_px)[None], 0.0)[0]
+    apart = [i for i in pool if np.linalg.norm(nodes[i, :2] - centre[:2]) >= MIN_DRAG_GAP_M]
+    if apart:
+        drag_node = min(apart, key=lambda i: np.linalg.norm(flat[i] - cuff))
+    else:
+        drag_node = max(pool, key=lambda i: np.linalg.norm(nodes[i, :2] - centre[:2]))
     return tuple(float(v) for v in centre_px), pixel_of(world, nodes[drag_node]), drag_node
 
 
