@@ -17,7 +17,6 @@ import py_trees
 from py_trees.common import Status
 
 from kinematics.dls import DlsIK
-from kinematics.errors import FabricFoldError
 from kinematics.trajectory import TrajectoryPlanner
 from sim.garments import TowelSpec, TShirtSpec
 from sim.states import InitialStates
