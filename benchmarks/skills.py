@@ -301,14 +301,6 @@ def fling_trial(garment: str, seed: int, rig: Rig | None = None, config=None,
         rig.close()
 
 
-def _visible(world, frame, point_m, tol_m: float = 0.01) -> bool:
-    cam = world.camera("overhead")
-    u, v = np.rint(cam.project(np.asarray(point_m)[None])[0]).astype(int)
-    if not (0 <= u < cam.width_px and 0 <= v < cam.height_px):
-        return False
-    return abs(frame.depth_m[v, u] - cam.depth_of(np.asarray(point_m)[None])[0]) < tol_m
-
-
 @dataclass(frozen=True)
 class PickPlaceTrial:
     seed: int
@@ -434,7 +426,8 @@ def _tucked_grasp(world, frame, mask):
     cuff = flat[kp[f"{side}_sleeve"]]
     sleeve = np.flatnonzero(np.sign(flat[:, 0]) == np.sign(cuff[0])) if cuff[0] != 0 else np.arange(len(flat))
     sleeve = sleeve[np.abs(flat[sleeve, 0]) > half_body + 0.01]
-    seen = [i for i in sleeve if _visible(world, frame, nodes[i])]
+    visible = visible_nodes(world, frame)
+    seen = [i for i in sleeve if visible[i]]
     pool = seen if seen else list(sleeve)
     centre_px = mask_centroid_px(mask)
     centre = world.camera("overhead").pixel_ray_to_plane(np.asarray(centre_px)[None], 0.0)[0]
