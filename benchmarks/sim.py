@@ -182,7 +182,7 @@ def scripted_episode(config: WorldConfig, label: str = "default", early_settle: 
     ``fork_path``: save the cloth nodes (.npy) right after the fling's settle, so the pick & place
     can be replayed from there (``replay_pick_place``) without re-running the fling.
 
-    Why the 2x finer towel's pick & place loses more (sixth session, replays from seeds 1 and 3,
+    Why the 2x finer towel's pick & place loses more (fifth session, replays from seeds 1 and 3,
     ``--replay``): (1) the fling leaves the towel shifted +y, 2.2-2.4 cm on the default mesh and
     3.1-3.6 cm on the finer one, and the corner goes back to its flat position IN THE WORLD, i.e.
     2.3 cm (default) / 2.9-3.8 cm (finer) into the cloth: the slack buckles (default loses a steady

@@ -26,7 +26,7 @@ per m^2 of ``~h^2`` kg/m^2 each.
   which is why it falls so steeply with the edge.)
 
 Static checks, away from the episodes the world is judged on (``python -m benchmarks.material``,
-towel cloth, default edge at 240 Hz vs half edge at 480 Hz; sixth session, 2 shared cores):
+towel cloth, default edge at 240 Hz vs half edge at 480 Hz; fifth session, 2 shared cores):
 
 - Stretch, a 0.10 x 0.40 m strip hanging from its top edge: strain 1.71 % (default mesh) vs 1.79 %
   (half edge): exponent 0 holds to 5 % (the exponent that would match exactly is about -0.07).
