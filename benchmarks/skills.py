@@ -21,6 +21,7 @@ from kinematics.trajectory import TrajectoryPlanner
 from sim.garments import TowelSpec, TShirtSpec
 from sim.states import InitialStates
 from sim.world import PybulletWorld, WorldConfig
+from skills.config import PickDragConfig
 from skills.params import OBS_FRAME_KEY, OBS_MASK_KEY, SKILL_RESULT_KEY, LineGraspParams
 
 
@@ -402,16 +403,31 @@ class DragTrial:
 MIN_DRAG_GAP_M = 0.20
 
 
-def _tucked_grasp(world, frame, mask):
+def predicted_catch(world, frame, pixel_px) -> list[int]:
+    """Cloth nodes a gripper sent to ``pixel_px`` by the skills' grasp geometry would anchor, by
+    the world's own pinch rule applied to the present mesh (the tool lands within millimetres of
+    the deprojected point)."""
+    from sim.pinch import pinched_nodes
+    from skills.geometry import grasp_point_m
+    cfg = world.config
+    return pinched_nodes(world.cloth_nodes_m(), world.garment.triangles, grasp_point_m(frame, pixel_px),
+                         cfg.grasp_radius_m, cfg.min_grasp_nodes, rest_nodes_m=world.flat_nodes_m(),
+                         max_rest_spread_m=cfg.grasp_layer_spread_m)
+
+
+def _tucked_grasp(world, frame, mask, catch_sleeve: bool = True):
     """Holder pixel at the mask centre; dragger at the visible node of the tucked sleeve nearest
-    its cuff on the flat shirt among those at least ``MIN_DRAG_GAP_M`` from the centre (the
-    sleeve as far out as can be seen and grasped beside the holder), else the visible sleeve node
-    farthest from the centre.
+    its cuff on the flat shirt among those at least ``MIN_DRAG_GAP_M`` from the centre whose
+    pinch would catch the sleeve itself (the sleeve as far out as can be seen and grasped beside
+    the holder), else the visible sleeve node farthest from the centre.
 
     The visible node nearest the cuff alone lay 8-12 cm from the centre on 7 of seeds 0-9 of the
     v7 states (the sleeve under the body, a fold of it over the body): two grippers that close
     collide. The farthest visible node alone is often the sleeve's root at the shoulder, and
-    dragging that pulled the body itself (seed 6: coverage 0.809 -> 0.592)."""
+    dragging that pulled the body itself (seed 6: coverage 0.809 -> 0.592). A sleeve node seen
+    just beside the body's edge, with the body lying 1 cm above it, is pinched through the body
+    layer (the fingers meet the top layer first): on held-out seeds 13 and 14 the dragger held
+    three body nodes and dragged the body, not the sleeve (0.812 -> 0.771, 0.756 -> 0.710)."""
     from skills.geometry import mask_centroid_px
     g = world.garment
     nodes = world.cloth_nodes_m()
@@ -431,18 +447,26 @@ def _tucked_grasp(world, frame, mask):
     pool = seen if seen else list(sleeve)
     centre_px = mask_centroid_px(mask)
     centre = world.camera("overhead").pixel_ray_to_plane(np.asarray(centre_px)[None], 0.0)[0]
-    apart = [i for i in pool if np.linalg.norm(nodes[i, :2] - centre[:2]) >= MIN_DRAG_GAP_M]
-    if apart:
-        drag_node = min(apart, key=lambda i: np.linalg.norm(flat[i] - cuff))
+    in_sleeve = set(sleeve.tolist())
+
+    def catches_sleeve(i) -> bool:
+        caught = predicted_catch(world, frame, pixel_of(world, nodes[i]))
+        return bool(caught) and all(c in in_sleeve for c in caught)
+    apart = sorted((i for i in pool if np.linalg.norm(nodes[i, :2] - centre[:2]) >= MIN_DRAG_GAP_M),
+                   key=lambda i: np.linalg.norm(flat[i] - cuff))
+    graspable = next((i for i in apart if catches_sleeve(i)), None) if catch_sleeve else None
+    if graspable is not None:
+        drag_node = graspable
+    elif apart:
+        drag_node = apart[0]
     else:
         drag_node = max(pool, key=lambda i: np.linalg.norm(nodes[i, :2] - centre[:2]))
     return tuple(float(v) for v in centre_px), pixel_of(world, nodes[drag_node]), drag_node
 
 
-def drag_trial(seed: int, distance_m: float = 0.2) -> DragTrial:
+def drag_trial(seed: int, distance_m: float = PickDragConfig().drag_distance_m, catch_sleeve: bool = True) -> DragTrial:
     """Tucked-sleeve T-shirt: pick & drag (hold centre, drag the sleeve) vs a pick & place of the
     same point to where the drag would take it, each from the same start state."""
-    from skills.config import PickDragConfig
     from skills.params import PickPlaceParams
     from skills.pick_drag import PickDrag
     from skills.pick_place import PickPlace
@@ -456,7 +480,7 @@ def drag_trial(seed: int, distance_m: float = 0.2) -> DragTrial:
             st = InitialStates().apply(w, "tucked_sleeve", seed)
             before = w.mesh_coverage()
             frame, mask = observe(w)
-            centre_px, drag_px, _ = _tucked_grasp(w, frame, mask)
+            centre_px, drag_px, _ = _tucked_grasp(w, frame, mask, catch_sleeve)
             bb = py_trees.blackboard.Blackboard
             if kind == "drag":
                 a, b = np.array(centre_px), np.array(drag_px)
@@ -573,6 +597,11 @@ def main(argv=None) -> None:
     ap.add_argument("--towel-grasp", choices=("uncovered", "exact"), default="uncovered",
                     help="fling: a covered towel corner grasped at its nearest uncovered node (default) or at "
                          "the corner's own position, whatever layer lies on top")
+    ap.add_argument("--drag-distance", type=float, default=PickDragConfig().drag_distance_m,
+                    help="drag: how far the dragging arm pulls (m; default the skill's)")
+    ap.add_argument("--drag-grasp", choices=("sleeve", "any-layer"), default="sleeve",
+                    help="drag: the sleeve point must be one whose pinch catches the sleeve (default) or "
+                         "any visible sleeve point (the fifth session's oracle)")
     args = ap.parse_args(argv)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     if args.only in ("", "plan"):
@@ -614,7 +643,7 @@ def main(argv=None) -> None:
                       f"(seeds {[t.seed for t in clean]}): mean coverage "
                       f"{np.mean([t.coverage_before for t in clean]):.3f} -> {np.mean([t.coverage_after for t in clean]):.3f}")
     if args.only in ("", "drag"):
-        trials = [drag_trial(s) for s in seeds]
+        trials = [drag_trial(s, args.drag_distance, args.drag_grasp == "sleeve") for s in seeds]
         for t in trials:
             print(f"tucked_sleeve seed {t.seed}: coverage {t.coverage_before:.3f} -> drag {t.coverage_drag:.3f} "
                   f"[{t.drag_status}] / pick&place {t.coverage_place:.3f} [{t.place_status}]")

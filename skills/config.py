@@ -145,7 +145,11 @@ class PickDragConfig:
     centre -> point at grasp height (plus ``drag_lift_m`` so the fingertips clear the table)."""
 
     grasp: GraspMotionConfig = field(default_factory=GraspMotionConfig)
-    drag_distance_m: float = 0.20
+    # 0.15 m, not 0.20: a tucked sleeve comes out 0.15-0.16 m short of its flat distance from the
+    # holder (v7 states), and pulling 0.20 m stretched it 4-5 cm past flat and dragged the body
+    # after it (seed 17: 0.781 -> 0.603 at 0.20, 0.860 at 0.15; seeds 0-19 mean 0.812 -> 0.837,
+    # held-out seeds 20-29 0.777 -> 0.802, `python -m benchmarks.skills --only drag`).
+    drag_distance_m: float = 0.15
     min_drag_distance_m: float = 0.05  # shorten toward this when the full drag is out of reach
     drag_lift_m: float = 0.02
     release_lift_m: float = 0.06

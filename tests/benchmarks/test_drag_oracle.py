@@ -1,0 +1,31 @@
+"""The pick & drag benchmark's oracle drag point (``benchmarks.skills._tucked_grasp``)."""
+import numpy as np
+import pytest
+
+from benchmarks.skills import _tucked_grasp, make_rig, observe, predicted_catch, visible_nodes
+from sim.states import InitialStates
+
+pytestmark = pytest.mark.slow
+
+
+def test_the_drag_point_is_one_whose_pinch_catches_the_sleeve_not_the_body_above_it():
+    rig = make_rig("tshirt")
+    try:
+        w = rig.world
+        # Held-out seed 13: the visible sleeve node nearest the cuff lies beside the body's edge, and
+        # a pinch there meets the body layer 1 cm above it first.
+        InitialStates().apply(w, "tucked_sleeve", 13)
+        frame, mask = observe(w)
+        flat = w.flat_nodes_m()
+        in_sleeve = np.abs(flat[:, 0]) > w.garment.spec.body_width_m / 2 + 0.01
+
+        _, any_px, any_node = _tucked_grasp(w, frame, mask, catch_sleeve=False)
+        _, px, node = _tucked_grasp(w, frame, mask)
+        assert visible_nodes(w, frame)[[any_node, node]].all()
+        caught_any = predicted_catch(w, frame, any_px)
+        assert caught_any and not in_sleeve[caught_any].any(), "premise: the old rule's pinch holds the body"
+        caught = predicted_catch(w, frame, px)
+        assert caught and in_sleeve[caught].all()
+        assert in_sleeve[node] and np.sign(flat[node, 0]) == np.sign(flat[any_node, 0])
+    finally:
+        rig.close()
