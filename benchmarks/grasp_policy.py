@@ -10,7 +10,8 @@ loop, the unfold tree's rules: observe, Eq. 3 / Eq. 4 primitive choice
 candidates; after a failed attempt (refused plan or missed grasp) the next untried candidate is
 used without a new draw; only attempts whose skill moved the arms count as actions, and at most
 ``5 x --actions`` attempts are made. One JSON file per trial in ``--out``: rerunning resumes.
-(Its actor runs candidates with the skills' own settings: pick & place lifts 0.18 m there.)
+(Its actor turns candidates into skill parameters as the unfold tree does: an unfold pick & place
+lifts 0.05 m. The towel comparison of the third session ran with the skills' own 0.18 m.)
 
 ``--pp-lift``: the coverage one pick & place changes by, per carry height. For each towel seed of
 ``--init`` (default mild: a towel with a corner or an edge folded over or under), a fresh world
@@ -86,7 +87,7 @@ def _run_trial(trial: Trial) -> dict:
     try:
         config = cell.tree_config(TreeConfig(), trial.fabric)
         pairs = config.unfold.same_side_pairs.get(trial.fabric, ())
-        actor = DryRunActor(cell, kit)
+        actor = DryRunActor(cell, kit, params_config=config.unfold.candidate_params)
         rng = np.random.default_rng(trial.seed)
         obs = actor.observe()
         curve, log, decide_s = [obs.coverage], [], []

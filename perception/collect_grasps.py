@@ -61,10 +61,13 @@ class ActionOutcome:
 class DryRunActor:
     """Runs single actions in a sim cell: observe, execute one skill leaf, observe again."""
 
-    def __init__(self, cell, kit, settle_s: float = 1.5, max_ticks: int = 20000):
+    def __init__(self, cell, kit, settle_s: float = 1.5, max_ticks: int = 20000, params_config=None):
+        """``params_config``: a ``trees.grasps.CandidateParamsConfig`` (None: the skills' own
+        settings, as collection uses; the policy comparison passes the unfold tree's)."""
         from trees.deps import default_skill_leaves
 
         self.cell, self.kit = cell, kit
+        self.params_config = params_config
         self.leaves = default_skill_leaves()
         self.settle_s = settle_s
         self.max_ticks = max_ticks
@@ -89,7 +92,7 @@ class DryRunActor:
             bb.register_key(k, access=Access.WRITE)
         bb.set(OBS_FRAME_KEY, obs.frame)
         bb.set(OBS_MASK_KEY, obs.mask)
-        bb.set(key, to_skill_params(action))
+        bb.set(key, to_skill_params(action, self.params_config))
         if bb.exists(SKILL_RESULT_KEY):
             bb.unset(SKILL_RESULT_KEY)
         leaf = self.leaves.for_primitive(action.primitive)(f"collect_{action.primitive}_{self._n}", key)
