@@ -583,6 +583,14 @@ def _summary(name, values, fmt="{:.3f}"):
     return f"{name}: mean {fmt.format(v.mean())}, min {fmt.format(v.min())}, max {fmt.format(v.max())} (n={len(v)})"
 
 
+def _positive_m(text: str) -> float:
+    v = float(text)
+    if not (np.isfinite(v) and v >= PickDragConfig().min_drag_distance_m):
+        raise argparse.ArgumentTypeError(f"must be at least the skill's minimum drag "
+                                         f"{PickDragConfig().min_drag_distance_m} m, got {text}")
+    return v
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description="Skill-level figures in the pybullet dry-run")
     ap.add_argument("--seeds", type=int, default=10)
@@ -597,7 +605,7 @@ def main(argv=None) -> None:
     ap.add_argument("--towel-grasp", choices=("uncovered", "exact"), default="uncovered",
                     help="fling: a covered towel corner grasped at its nearest uncovered node (default) or at "
                          "the corner's own position, whatever layer lies on top")
-    ap.add_argument("--drag-distance", type=float, default=PickDragConfig().drag_distance_m,
+    ap.add_argument("--drag-distance", type=_positive_m, default=PickDragConfig().drag_distance_m,
                     help="drag: how far the dragging arm pulls (m; default the skill's)")
     ap.add_argument("--drag-grasp", choices=("sleeve", "any-layer"), default="sleeve",
                     help="drag: the sleeve point must be one whose pinch catches the sleeve (default) or "
