@@ -404,15 +404,10 @@ MIN_DRAG_GAP_M = 0.20
 
 
 def predicted_catch(world, frame, pixel_px) -> list[int]:
-    """Cloth nodes a gripper sent to ``pixel_px`` by the skills' grasp geometry would anchor, by
-    the world's own pinch rule applied to the present mesh (the tool lands within millimetres of
-    the deprojected point)."""
-    from sim.pinch import pinched_nodes
+    """Cloth nodes a gripper sent to ``pixel_px`` by the skills' grasp geometry would anchor (the
+    tool lands within millimetres of the deprojected point)."""
     from skills.geometry import grasp_point_m
-    cfg = world.config
-    return pinched_nodes(world.cloth_nodes_m(), world.garment.triangles, grasp_point_m(frame, pixel_px),
-                         cfg.grasp_radius_m, cfg.min_grasp_nodes, rest_nodes_m=world.flat_nodes_m(),
-                         max_rest_spread_m=cfg.grasp_layer_spread_m)
+    return world.pinched_nodes_at(grasp_point_m(frame, pixel_px))
 
 
 def _tucked_grasp(world, frame, mask, catch_sleeve: bool = True):
@@ -583,7 +578,7 @@ def _summary(name, values, fmt="{:.3f}"):
     return f"{name}: mean {fmt.format(v.mean())}, min {fmt.format(v.min())}, max {fmt.format(v.max())} (n={len(v)})"
 
 
-def _positive_m(text: str) -> float:
+def _drag_distance_m(text: str) -> float:
     v = float(text)
     if not (np.isfinite(v) and v >= PickDragConfig().min_drag_distance_m):
         raise argparse.ArgumentTypeError(f"must be at least the skill's minimum drag "
@@ -605,7 +600,7 @@ def main(argv=None) -> None:
     ap.add_argument("--towel-grasp", choices=("uncovered", "exact"), default="uncovered",
                     help="fling: a covered towel corner grasped at its nearest uncovered node (default) or at "
                          "the corner's own position, whatever layer lies on top")
-    ap.add_argument("--drag-distance", type=_positive_m, default=PickDragConfig().drag_distance_m,
+    ap.add_argument("--drag-distance", type=_drag_distance_m, default=PickDragConfig().drag_distance_m,
                     help="drag: how far the dragging arm pulls (m; default the skill's)")
     ap.add_argument("--drag-grasp", choices=("sleeve", "any-layer"), default="sleeve",
                     help="drag: the sleeve point must be one whose pinch catches the sleeve (default) or "

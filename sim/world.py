@@ -309,10 +309,7 @@ class PybulletWorld:
         if self._anchors[arm]:
             return GraspResult(arm, True, len(self._anchors[arm]))
         self.arms.set_fingers(arm, closed=True)
-        pinch = self.arms.link_position_m(arm)
-        inside = pinched_nodes(self.cloth.nodes_m(), self.mesh.triangles, pinch, self.config.grasp_radius_m,
-                               self.config.min_grasp_nodes, rest_nodes_m=self._flat_nodes,
-                               max_rest_spread_m=self.config.grasp_layer_spread_m)
+        inside = self.pinched_nodes_at(self.arms.link_position_m(arm))
         # A node already anchored to the other gripper stays there (one anchor per node).
         other = set().union(*(self._held_nodes(a) for a in ARMS if a != arm))
         inside = [int(i) for i in inside if int(i) not in other]
@@ -324,6 +321,13 @@ class PybulletWorld:
         self._anchor_nodes[arm] = inside
         self._touch()
         return GraspResult(arm, True, len(inside))
+
+    def pinched_nodes_at(self, pinch_m) -> list[int]:
+        """Cloth nodes fingers closing at ``pinch_m`` would catch now (``sim.pinch.pinched_nodes``
+        with this world's grasp radius and layer rule), ignoring what a gripper already holds."""
+        return pinched_nodes(self.cloth.nodes_m(), self.mesh.triangles, np.asarray(pinch_m, dtype=float),
+                             self.config.grasp_radius_m, self.config.min_grasp_nodes, rest_nodes_m=self._flat_nodes,
+                             max_rest_spread_m=self.config.grasp_layer_spread_m)
 
     def _held_nodes(self, arm: str) -> set[int]:
         return set(self._anchor_nodes[arm])
