@@ -31,6 +31,9 @@ def check_fabric(fabric: str) -> str:
 # The paper's Table 1 baselines beside its multi-primitive policy: one primitive only, or the two
 # quasi-static ones chosen by Eq. 4.
 POLICY_MODES = ("multi", "fling", "pp", "pd", "pp+pd")
+# The primitives each policy may execute (a fallback never leaves its policy's set).
+POLICY_PRIMITIVES = {"multi": ("fling", "pick_place", "pick_drag"), "fling": ("fling",), "pp": ("pick_place",),
+                     "pd": ("pick_drag",), "pp+pd": ("pick_place", "pick_drag")}
 
 
 @dataclass(frozen=True)
@@ -141,7 +144,8 @@ class UnfoldConfig:
     # Only in the "multi" policy: the baselines keep their fixed primitives.
     stall_escape: StallEscapeConfig = field(default_factory=StallEscapeConfig)
     # When the drawn primitive has no valid grasp (a pile too small for two grasps 0.17 m apart),
-    # try these instead, in order. Only in the "multi" policy: the baselines stay single-primitive.
+    # try these instead, in order, as far as the policy's own primitives allow (fallbacks_for):
+    # "pp+pd" falls back from pick & drag to pick & place, the single-primitive baselines never.
     primitive_fallbacks: dict[str, tuple[str, ...]] = field(
         default_factory=lambda: {"fling": ("pick_place",), "pick_drag": ("pick_place",), "pick_place": ()})
     # Keypoints the gate needs detected; None = every keypoint of the fabric (the fold uses them all).
@@ -185,6 +189,14 @@ class UnfoldConfig:
 
     def pairs_for(self, fabric: str) -> tuple[SameSidePair, ...]:
         return self.same_side_pairs.get(check_fabric(fabric), ())
+
+    def fallbacks_for(self, mode: str) -> dict[str, tuple[str, ...]]:
+        """``primitive_fallbacks`` restricted to the primitives policy ``mode`` may execute."""
+        if mode not in POLICY_PRIMITIVES:
+            raise ConfigError(f"unknown policy {mode!r}; known: {', '.join(POLICY_MODES)}")
+        allowed = POLICY_PRIMITIVES[mode]
+        out = {k: tuple(p for p in v if p in allowed) for k, v in self.primitive_fallbacks.items() if k in allowed}
+        return {k: v for k, v in out.items() if v}
 
 
 @dataclass(frozen=True)

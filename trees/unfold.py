@@ -62,7 +62,7 @@ def build_unfold(fabric: str, leaves: SkillLeaves, perception: PerceptionKit, co
                                 config=config.policy, stall_escape=config.stall_escape),
                 ChooseGrasps(name="grasp candidates", policy=perception.grasp_policy, k=config.grasp_candidates,
                              oversample=config.candidate_oversample, validity_config=config.validity,
-                             fallbacks=config.primitive_fallbacks if config.policy.mode == "multi" else None,
+                             fallbacks=config.fallbacks_for(config.policy.mode),
                              repeat_guard=config.repeat_guard)])]),
         RecordAttempt(name="record unfold attempt", child=attempt, swallow_failure=True, candidate_fallback=True),
         observe("observe (after action)")])

@@ -223,6 +223,39 @@ def test_single_primitive_baselines_do_not_fall_back():
     assert root.status == Status.FAILURE and world.calls == []
 
 
+def _build_mode(world, mode, pairs):
+    cfg = TreeConfig(seed=0, unfold=UnfoldConfig(policy=PrimitivePolicyConfig(mode=mode), max_actions=1,
+                                                 same_side_pairs=pairs))
+    return unfold(fabric=world.fabric, config=cfg, leaves=fake_leaves(world),
+                  perception=fake_perception(world, FakeGraspPolicy(empty_for=("pick_drag",))))
+
+
+def test_quasi_static_baseline_falls_back_from_drag_to_place_only():
+    # "pp+pd" may swap an impossible pick & drag (two grasps too close on a small pile) for a pick
+    # & place, both in its set; it must not take the multi policy's fling route.
+    world = FakeWorld(coverage=0.81, uv=dict(flat_tshirt_uv()))
+    del world.uv["right_waist"]
+    pairs = {"tshirt": tshirt_same_side_pairs(0.40), "towel": ()}
+    root = _build_mode(world, "pp+pd", pairs)
+    run_tree(root, world)
+    assert skills_called(world) == ["pick_place"]
+    assert BB.get(PRIMITIVE_KEY).fallback_from == "pick_drag"
+    world2 = FakeWorld(coverage=0.81, uv=dict(flat_tshirt_uv()))
+    del world2.uv["right_waist"]
+    root2 = _build_mode(world2, "pd", pairs)
+    run_tree(root2, world2)
+    assert root2.status == Status.FAILURE and world2.calls == []
+
+
+def test_fallbacks_stay_inside_the_policys_primitives():
+    cfg = UnfoldConfig()
+    assert cfg.fallbacks_for("multi") == {"fling": ("pick_place",), "pick_drag": ("pick_place",)}
+    assert cfg.fallbacks_for("pp+pd") == {"pick_drag": ("pick_place",)}
+    assert cfg.fallbacks_for("fling") == cfg.fallbacks_for("pp") == cfg.fallbacks_for("pd") == {}
+    with pytest.raises(ConfigError, match="unknown policy 'sweep'"):
+        cfg.fallbacks_for("sweep")
+
+
 def _first_quasi_static_seed(coverage):
     # The tree draws from default_rng(seed); find a seed whose first draw is quasi-static.
     for seed in range(100):
