@@ -102,8 +102,14 @@ def _mean_std(values) -> tuple[float, float, int]:
     return (float(v.mean()) if v.size else float("nan"), float(v.std()) if v.size else float("nan"), int(v.size))
 
 
+def unfolded_at_start(trial: dict) -> bool:
+    """Whether an ``unfold`` trial's first observation already passed the gate (nothing to do: it
+    measures the start state, not the policy). Fold-task trials are never counted as such."""
+    return trial.get("tree") == "unfold" and trial.get("status") == "SUCCESS" and trial.get("attempts") == 0
+
+
 def aggregate(trials: list[dict], after_n: int) -> dict:
-    """Per-policy statistics."""
+    """Per-policy statistics; the ``acted_*`` ones leave out trials ``unfolded_at_start``."""
     out = {}
     for policy in sorted({t["policy"] for t in trials}, key=POLICIES.index):
         rows = [t for t in trials if t["policy"] == policy and t.get("coverage_final") is not None]
@@ -120,6 +126,8 @@ def aggregate(trials: list[dict], after_n: int) -> dict:
         m_after, s_after, _ = _mean_std(coverage_after(c, after_n) for c in curves)
         unfolded = [t.get("coverage_after_unfold") or t["coverage_final"] for t in rows]
         m_unf, s_unf, _ = _mean_std(unfolded)
+        acted = [(t, c) for t, c in zip(rows, (coverage_curve(t) for t in rows)) if c and not unfolded_at_start(t)]
+        m_acted, s_acted, n_acted = _mean_std(coverage_after(c, after_n) for _, c in acted)
         out[policy] = {
             "trials": n, "failed_to_run": sum(1 for t in trials if t["policy"] == policy) - n,
             "coverage_initial_mean": m_init, "coverage_final_mean": m_final, "coverage_final_std": s_final,
@@ -131,6 +139,9 @@ def aggregate(trials: list[dict], after_n: int) -> dict:
             "sim_time_s_mean": _mean_std(t.get("backend_time_s") for t in rows)[0],
             "primitives_used": used,
             "mean_curve": _mean_curve(curves),
+            "acted_trials": n_acted, "acted_seeds": [t["seed"] for t, _ in acted],
+            "acted_coverage_initial_mean": _mean_std(c[0] for _, c in acted)[0],
+            f"acted_coverage_after_{after_n}_mean": m_acted, f"acted_coverage_after_{after_n}_std": s_acted,
         }
     return out
 
@@ -157,8 +168,14 @@ def markdown_table(stats: dict, meta: dict, after_n: int) -> str:
                      f"{s['coverage_unfolded_mean']:.3f} | {fold} | "
                      f"{s['actions_mean']:.1f} | {used} | {s['sim_time_s_mean']:.0f} | {s['wall_time_s_mean']:.0f} |")
     lines += ["", "Final cov. is measured after the last action (after folding, for the fold task); Unfolded cov. is "
-              "the coverage when the fold sequence started (the final coverage if it never started).",
-              "", f"Command: `{meta['command']}`", ""]
+              "the coverage when the fold sequence started (the final coverage if it never started)."]
+    if any(s["acted_trials"] < s["trials"] for s in stats.values()):
+        lines += ["", "Without the trials whose first observation already passed the gate (they took no action):", "",
+                  f"| Policy | Trials | Initial cov. | Cov. after {after_n} |", "|---|---|---|---|"]
+        for policy, s in stats.items():
+            lines.append(f"| {POLICY_LABELS[policy]} | {s['acted_trials']} | {s['acted_coverage_initial_mean']:.3f} | "
+                         f"{s[f'acted_coverage_after_{after_n}_mean']:.3f} ± {s[f'acted_coverage_after_{after_n}_std']:.3f} |")
+    lines += ["", f"Command: `{meta['command']}`", ""]
     return "\n".join(lines)
 
 

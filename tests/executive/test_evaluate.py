@@ -36,6 +36,25 @@ def test_aggregate_and_table():
     assert "| Multi-primitive" in md and "| Fling |" in md and "0.50" in md
 
 
+def test_trials_unfolded_at_start_are_reported_apart():
+    # Seed 1's first observation passed the gate: no attempt, SUCCESS; seed 2 tried and failed.
+    acted = {**_summary("pp", 0, [0.8, 0.9], False, ["pick_place"]), "tree": "unfold", "status": "SUCCESS",
+             "attempts": 1}
+    idle = {"policy": "pp", "seed": 1, "tree": "unfold", "status": "SUCCESS", "attempts": 0, "actions": 0,
+            "coverage_initial": 0.95, "coverage_final": 0.95, "action_log": []}
+    stuck = {**idle, "seed": 2, "status": "FAILURE", "coverage_initial": 0.7, "coverage_final": 0.7}
+    stats = aggregate([acted, idle, stuck], after_n=6)["pp"]
+    assert stats["trials"] == 3 and stats["acted_trials"] == 2 and stats["acted_seeds"] == [0, 2]
+    assert stats["acted_coverage_initial_mean"] == pytest.approx(0.75)
+    assert stats["acted_coverage_after_6_mean"] == pytest.approx(0.8)
+    md = markdown_table({"pp": stats}, {"fabric": "tshirt", "init": "mild", "task": "unfold", "trials": 3,
+                                        "max_actions": 6, "s1": 0.65, "command": "x"}, 6)
+    assert "already passed the gate" in md and "| P&P | 2 | 0.750 | 0.800" in md
+    # Fold-task trials are never left out.
+    fold = {**idle, "tree": "fold_tshirt"}
+    assert aggregate([fold], after_n=6)["pp"]["acted_trials"] == 1
+
+
 def test_finished_trials_are_not_rerun(tmp_path):
     spec = TrialSpec("towel", "mild", "multi", 3, "fold", 20, 0.65, tmp_path / "t")
     assert load_done(spec) is None
