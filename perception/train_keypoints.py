@@ -5,8 +5,12 @@
 Loss (the recipe in ``cpu-nets-budget.md`` that converges on this CPU): per-keypoint spatial-softmax
 cross-entropy against a Gaussian target (sigma 2 crop pixels) for visible keypoints, plus binary
 cross-entropy on every keypoint's visibility logit; bf16 autocast for speed, evaluation in fp32.
-Augmentation keeps label semantics (no flips: they would swap left/right and the clockwise order):
-crop jitter (zoom, shift) and brightness/contrast/colour-channel jitter.
+Augmentation keeps label semantics: crop jitter (zoom, shift), brightness/contrast/colour-channel
+jitter and, with ``flip_p``, a left-right mirror with the labels renamed to match (``keypoints.mirror``:
+a mirrored shirt is a real state of the same shirt). The mirror doubles the cloth shapes the net
+sees; the validation split is by state, and most held-out error is keypoints read on the wrong part
+of an unseen shape. Weights trained with it are scored, as the detector runs them, averaged with
+their answer on the mirrored crop.
 """
 from __future__ import annotations
 
@@ -26,9 +30,10 @@ from perception.keypoints.assign import canonical_towel_order, decode_distinct
 from perception.keypoints.crop import CropTransform, crop_for_mask, crop_input
 from perception.keypoints.dataset import KeypointSample, read_coco
 from perception.keypoints.heuristic import HeuristicKeypointDetector
+from perception.keypoints.mirror import mirror_labels, mirrored_average
 from perception.keypoints.unet import (ALL_KEYPOINTS, DEFAULT_MIN_PEAK_MASS, DEFAULT_WEIGHTS, KeypointUNet,
                                        UNetConfig, channels_of, decode_heatmaps, keypoint_decision, load_unet,
-                                       save_unet)
+                                       save_unet, trained_with_mirror)
 from perception.make_keypoint_dataset import DEFAULT_OUT
 from perception.mask import FabricMasker
 from perception.progress import Progress
@@ -45,6 +50,7 @@ class TrainConfig:
     bf16: bool = True
     seed: int = 0
     max_minutes: float | None = None  # stop early (after a whole epoch) once past this
+    flip_p: float = 0.5  # probability of the left-right mirror augmentation (0: off)
 
 
 @dataclass
@@ -105,10 +111,11 @@ def prepare(samples: list[KeypointSample], root: Path, cfg: UNetConfig, masker: 
     return out
 
 
-def make_batch(items: list[Prepared], cfg: UNetConfig, rng: np.random.Generator | None):
-    """Input tensors and targets; ``rng`` None = no augmentation (evaluation)."""
+def make_batch(items: list[Prepared], cfg: UNetConfig, rng: np.random.Generator | None, flip_p: float = 0.0):
+    """Input tensors and targets; ``rng`` None = no augmentation (evaluation). ``flip_p``: how
+    often a training sample is mirrored left-right (``mirror_labels``)."""
     S = cfg.input_px
-    xs, uvs, crops = [], [], []
+    xs, uvs, viss, crops = [], [], [], []
     for it in items:
         # the net's crop expressed inside the enlarged stored crop
         inner_side = it.rgb.shape[0] / _CONTEXT
@@ -121,14 +128,21 @@ def make_batch(items: list[Prepared], cfg: UNetConfig, rng: np.random.Generator 
             x[:3] = x[:3] * rng.uniform(0.75, 1.25) + rng.uniform(-0.1, 0.1)
             x[:3] = x[:3][rng.permutation(3)] if rng.random() < 0.5 else x[:3]
             np.clip(x[:3], 0.0, 1.0, out=x[:3])
+        uv_c, vis = inner.to_crop(it.base.to_crop(it.uv_px)), it.visible
+        if rng is not None and flip_p > 0 and rng.random() < flip_p:
+            mirrored = mirror_labels(uv_c, vis, it.fabric, S)
+            if mirrored is not None:
+                uv_c, vis = mirrored
+                x = np.ascontiguousarray(x[:, :, ::-1])
         xs.append(x)
-        uvs.append(inner.to_crop(it.base.to_crop(it.uv_px)))
+        uvs.append(uv_c)
+        viss.append(vis)
         # full image -> net crop, for mapping predictions back
         crops.append(CropTransform(tuple(np.asarray(it.base.origin_px) + np.asarray(inner.origin_px) / it.base.scale),
                                    it.base.scale * inner.scale, S))
     x = torch.from_numpy(np.stack(xs))
     uv = torch.from_numpy(np.stack(uvs)).float()
-    vis = torch.from_numpy(np.stack([it.visible for it in items]))
+    vis = torch.from_numpy(np.stack(viss))
     active = torch.from_numpy(np.stack([it.active for it in items]))
     return x, uv, vis, active, crops
 
@@ -192,9 +206,10 @@ def score(items: list[Prepared], predict) -> dict:
 @torch.no_grad()
 def evaluate(net: KeypointUNet, items: list[Prepared], cfg: UNetConfig, bf16: bool = False,
              min_confidence: float = 0.5, batch_size: int = 32,
-             min_peak_mass: float = DEFAULT_MIN_PEAK_MASS, distinct: bool = True) -> dict:
+             min_peak_mass: float = DEFAULT_MIN_PEAK_MASS, distinct: bool = True, mirror_average: bool = False) -> dict:
     """``score`` of the net (crop, forward, sub-pixel decoding, back to full resolution), decoded as
-    the detector does (``perception.keypoints.assign``); ``distinct=False`` scores the raw argmax."""
+    the detector does (``perception.keypoints.assign``); ``distinct=False`` scores the raw argmax;
+    ``mirror_average``: averaged with the mirrored crop, as the detector does for mirror-trained weights."""
     net.eval()
 
     def predict(chunk_all):
@@ -204,6 +219,10 @@ def evaluate(net: KeypointUNet, items: list[Prepared], cfg: UNetConfig, bf16: bo
             x, _, _, _, crops = make_batch(chunk, cfg, None)
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
                 heat, vis_logit = net(x)
+                if mirror_average:
+                    heat_m, vis_m = net(torch.flip(x, dims=[3]))
+            if mirror_average:
+                heat, vis_logit = mirrored_average(heat, vis_logit, heat_m, vis_m, [it.fabric for it in chunk])
             vis_prob = torch.sigmoid(vis_logit.float()).numpy()
             for b, it in enumerate(chunk):
                 chans = channels_of(it.fabric)
@@ -261,7 +280,7 @@ def train(net: KeypointUNet, train_items: list[Prepared], tcfg: TrainConfig, log
             for g in opt.param_groups:
                 g["lr"] = tcfg.lr * _lr_factor(progress)
             batch = [train_items[j] for j in order[s * tcfg.batch_size:(s + 1) * tcfg.batch_size]]
-            x, uv, vis, active, _ = make_batch(batch, net.config, rng)
+            x, uv, vis, active, _ = make_batch(batch, net.config, rng, tcfg.flip_p)
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=tcfg.bf16):
                 heat, vis_logit = net(x)
             loss = keypoint_loss(heat, vis_logit, uv, vis, active, tcfg.sigma_px, tcfg.vis_weight)
@@ -282,11 +301,17 @@ def train(net: KeypointUNet, train_items: list[Prepared], tcfg: TrainConfig, log
 
 def _eval_only(args, val_s: list[KeypointSample], masker: FabricMasker) -> int:
     net = load_unet(args.out)
+    mirror = trained_with_mirror(args.out)
     val_items = prepare(val_s, args.data, net.config, masker, "preparing val", baseline=HeuristicKeypointDetector())
-    report = {"weights": str(args.out), "min_peak_mass": args.min_peak_mass,
-              "val_fp32": evaluate(net, val_items, net.config, bf16=False, min_peak_mass=args.min_peak_mass),
-              "val_bf16": evaluate(net, val_items, net.config, bf16=True, min_peak_mass=args.min_peak_mass),
-              "val_heuristic_baseline": evaluate_baseline(val_items)}
+    report = {"weights": str(args.out), "min_peak_mass": args.min_peak_mass, "mirror_average": mirror,
+              "val_fp32": evaluate(net, val_items, net.config, bf16=False, min_peak_mass=args.min_peak_mass,
+                                   mirror_average=mirror),
+              "val_bf16": evaluate(net, val_items, net.config, bf16=True, min_peak_mass=args.min_peak_mass,
+                                   mirror_average=mirror)}
+    if mirror:
+        report["val_fp32_single_pass"] = evaluate(net, val_items, net.config, bf16=False,
+                                                  min_peak_mass=args.min_peak_mass)
+    report["val_heuristic_baseline"] = evaluate_baseline(val_items)
     out = args.out.with_name(args.out.stem + "_eval.json")
     out.write_text(json.dumps(report, indent=1))
     print(json.dumps(report, indent=1))
@@ -309,13 +334,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eval-only", action="store_true", help="evaluate --out's weights on the validation split")
     ap.add_argument("--min-peak-mass", type=float, default=DEFAULT_MIN_PEAK_MASS)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--flip-p", type=float, default=TrainConfig.flip_p,
+                    help="probability of the left-right mirror augmentation (0 turns it off)")
     args = ap.parse_args(argv)
+    if not 0.0 <= args.flip_p <= 1.0:
+        ap.error(f"--flip-p must be in [0, 1], got {args.flip_p}")
     torch.set_num_threads(args.threads)
     try:
         train_s, val_s = read_coco(args.data / "train.json"), read_coco(args.data / "val.json")
         ucfg = UNetConfig(base_channels=args.base_channels, input_px=args.input_px)
         tcfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, bf16=not args.no_bf16,
-                           seed=args.seed, max_minutes=args.max_minutes)
+                           seed=args.seed, max_minutes=args.max_minutes, flip_p=args.flip_p)
         masker = FabricMasker()
         if args.eval_only:
             return _eval_only(args, val_s, masker)
@@ -330,13 +359,17 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     history = train(net, train_items, tcfg)
     minutes = (time.perf_counter() - t0) / 60
-    report = evaluate(net, val_items, ucfg, bf16=False)
-    report_bf16 = evaluate(net, val_items, ucfg, bf16=True)
+    # scored as the detector will run these weights (mirror-averaged when trained with mirrors)
+    mirror = tcfg.flip_p > 0
+    report = evaluate(net, val_items, ucfg, bf16=False, mirror_average=mirror)
+    report_bf16 = evaluate(net, val_items, ucfg, bf16=True, mirror_average=mirror)
+    single = evaluate(net, val_items, ucfg, bf16=False) if mirror else None
     baseline = evaluate_baseline(val_items)
     meta = {"command": "python -m perception.train_keypoints " + " ".join(argv if argv is not None else sys.argv[1:]),
             "train_images": len(train_items), "val_images": len(val_items), "epochs_run": len(history),
             "train_minutes": round(minutes, 1), "loss_per_epoch": [round(h, 4) for h in history],
-            "train_config": asdict(tcfg), "val_fp32": report, "val_bf16_mean_px_error": report_bf16["mean_px_error"],
+            "train_config": asdict(tcfg), "mirror_average": mirror, "val_fp32": report,
+            "val_bf16_mean_px_error": report_bf16["mean_px_error"], "val_fp32_single_pass": single,
             "val_heuristic_baseline": baseline}
     save_unet(net, args.out, meta)
     args.out.with_suffix(".json").write_text(json.dumps(meta, indent=1))

@@ -20,19 +20,14 @@ import torch.nn.functional as F
 from kinematics.camera import RGBDFrame
 from kinematics.errors import ConfigError, MissingWeights, PerceptionError
 from perception.keypoints.assign import canonical_towel_order, decode_distinct, decode_peaks, heatmap_probabilities
-from perception.keypoints.base import KEYPOINT_NAMES, Keypoint, KeypointSet
+from perception.keypoints.base import Keypoint, KeypointSet
+from perception.keypoints.channels import ALL_KEYPOINTS, channels_of  # noqa: F401 (the channel layout, re-exported)
 from perception.keypoints.crop import crop_for_mask, crop_input
+from perception.keypoints.mirror import MIRROR_AVERAGED, mirrored_average
 from perception.mask import check_mask
 
-ALL_KEYPOINTS: tuple[tuple[str, str], ...] = tuple((f, n) for f in ("towel", "tshirt") for n in KEYPOINT_NAMES[f])
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent.parent / "weights" / "keypoints_unet.pt"
 TRAIN_COMMAND = "python -m perception.train_keypoints"
-
-
-def channels_of(fabric: str) -> list[int]:
-    if fabric not in KEYPOINT_NAMES:
-        raise PerceptionError(f"unknown fabric {fabric!r}; known: {tuple(KEYPOINT_NAMES)}")
-    return [i for i, (f, _) in enumerate(ALL_KEYPOINTS) if f == fabric]
 
 
 @dataclass(frozen=True)
@@ -136,6 +131,16 @@ def load_unet(weights_path: Path) -> KeypointUNet:
     return net.eval()
 
 
+def trained_with_mirror(weights_path: Path) -> bool:
+    """Whether the checkpoint's training used the mirror augmentation (its recorded ``flip_p`` > 0);
+    only such a net has learned mirror images, so only its answers are averaged with them."""
+    try:
+        meta = torch.load(Path(weights_path), map_location="cpu", weights_only=True).get("meta", {})
+    except (OSError, RuntimeError, AttributeError) as e:
+        raise PerceptionError(f"{weights_path} is not a keypoint UNet checkpoint this code can load: {e}") from e
+    return float(meta.get("train_config", {}).get("flip_p", 0.0)) > 0.0
+
+
 def save_unet(net: KeypointUNet, path: Path, meta: dict | None = None) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -150,23 +155,36 @@ class UNetKeypointDetector:
 
     def __init__(self, weights_path: Path | str = DEFAULT_WEIGHTS, min_confidence: float = 0.5,
                  bf16: bool = True, threads: int | None = None, net: KeypointUNet | None = None,
-                 min_peak_mass: float = DEFAULT_MIN_PEAK_MASS):
+                 min_peak_mass: float = DEFAULT_MIN_PEAK_MASS, mirror_average: bool | None = None):
+        """``mirror_average``: also run the crop's mirror image and average the two
+        (``keypoints.mirror``); None = when the weights were trained with mirrored images
+        (``trained_with_mirror``; a ``net`` given directly: no)."""
         self.net = net.eval() if net is not None else load_unet(Path(weights_path))
+        if mirror_average is None:
+            mirror_average = net is None and trained_with_mirror(Path(weights_path))
         self.net = self.net.to(memory_format=torch.channels_last)  # the layout oneDNN's bf16 kernels want
         self.config = self.net.config
         self.min_confidence = float(min_confidence)
         self.min_peak_mass = float(min_peak_mass)
         self.bf16 = bool(bf16)
+        self.mirror_average = bool(mirror_average)
         if threads is not None:
             torch.set_num_threads(int(threads))
 
     @torch.no_grad()
-    def predict_crop(self, x: np.ndarray, channels=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def predict_crop(self, x: np.ndarray, fabric: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(4, S, S) input -> (K, 2) crop-pixel uv, (K,) visibility probability, (K,) peak mass.
-        With ``channels`` (one fabric's keypoints) no two of them are decoded onto one place."""
-        t = torch.from_numpy(np.ascontiguousarray(x))[None].contiguous(memory_format=torch.channels_last)
+        With ``fabric``, no two of its keypoints are decoded onto one place and, with
+        ``mirror_average``, the crop's mirror image is averaged in."""
+        t = torch.from_numpy(np.ascontiguousarray(x))[None]
+        mirrored = self.mirror_average and fabric in MIRROR_AVERAGED
+        if mirrored:
+            t = torch.cat([t, torch.flip(t, dims=[3])])
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
-            heat, vis = self.net(t)
+            heat, vis = self.net(t.contiguous(memory_format=torch.channels_last))
+        if mirrored:
+            heat, vis = mirrored_average(heat[:1], vis[:1], heat[1:], vis[1:], [fabric])
+        channels = None if fabric is None else channels_of(fabric)
         if channels is None:
             uv, mass = decode_heatmaps(heat[0].float())
         else:
@@ -179,7 +197,7 @@ class UNetKeypointDetector:
             raise PerceptionError(f"expected an RGBDFrame, got {type(frame).__name__}")
         m = check_mask(mask, shape=frame.depth_m.shape, min_pixels=20)
         crop = crop_for_mask(m, self.config.input_px, self.config.margin_frac)
-        uv_c, vis_prob, mass = self.predict_crop(crop_input(frame.rgb, m, crop), chans)
+        uv_c, vis_prob, mass = self.predict_crop(crop_input(frame.rgb, m, crop), fabric)
         uv = crop.to_full(uv_c)
         conf, det = keypoint_decision(vis_prob, mass, self.min_confidence, self.min_peak_mass)
         if fabric == "towel":

@@ -1,6 +1,7 @@
 """A tiny overfit run: the training pipeline must drive the held-out-style error down on what it saw.
 It fails if the loss, the target construction, the crop mapping or the decoding is broken."""
 import numpy as np
+import pytest
 import torch
 
 from perception.keypoints.dataset import KeypointSample, labels_from_points, save_frame, write_coco, read_coco
@@ -41,3 +42,30 @@ def test_tiny_overfit_on_rendered_towels(tmp_path):
     # 1 crop pixel is ~7 image pixels here (48 px over a ~330 px crop)
     assert after["detection_rate"] >= 0.95, (after["detection_rate"], after["n_visible"])
     assert after["mean_px_error"] < 8.0, after
+
+
+def _channel(fabric, name):
+    from perception.keypoints.unet import ALL_KEYPOINTS
+    return ALL_KEYPOINTS.index((fabric, name))
+
+
+def test_make_batch_mirrors_image_and_labels_together(tmp_path):
+    from perception.train_keypoints import Prepared, make_batch
+    from perception.keypoints.crop import CropTransform
+    from perception.keypoints.unet import ALL_KEYPOINTS
+
+    cfg = UNetConfig(base_channels=8, levels=2, input_px=48)
+    rgb = np.random.default_rng(0).integers(0, 255, (60, 60, 3), dtype=np.uint8)
+    uv = np.full((len(ALL_KEYPOINTS), 2), np.nan)
+    uv[_channel("tshirt", "left_sleeve")] = (10.0, 30.0)
+    vis = np.zeros(len(ALL_KEYPOINTS), bool)
+    vis[_channel("tshirt", "left_sleeve")] = True
+    active = np.array([f == "tshirt" for f, _ in ALL_KEYPOINTS])
+    item = Prepared(rgb, np.full((60, 60), 255, np.uint8), CropTransform((0.0, 0.0), 1.0, 60), uv, vis, active, "tshirt")
+    x0, uv0, vis0, _, _ = make_batch([item], cfg, np.random.default_rng(5), flip_p=0.0)
+    x1, uv1, vis1, _, _ = make_batch([item], cfg, np.random.default_rng(5), flip_p=1.0)
+    assert torch.equal(x1, torch.flip(x0, dims=[3]))
+    left, right = _channel("tshirt", "left_sleeve"), _channel("tshirt", "right_sleeve")
+    assert vis1[0, right] and not vis1[0, left]
+    assert float(uv1[0, right, 0]) == pytest.approx(47 - float(uv0[0, left, 0]), abs=1e-4)
+    assert float(uv1[0, right, 1]) == pytest.approx(float(uv0[0, left, 1]), abs=1e-4)

@@ -87,3 +87,24 @@ def test_learned_alias_loads_weights_for_the_executive(tmp_path):
     assert det.name == "unet_keypoints" and det.config.input_px == 32
     with pytest.raises(MissingWeights, match="train_keypoints"):
         LearnedKeypointDetector.from_weights(tmp_path / "missing.pt")
+
+
+def test_mirror_averaging_follows_how_the_weights_were_trained(tmp_path):
+    from perception.keypoints.unet import trained_with_mirror
+
+    cfg = UNetConfig(base_channels=4, levels=2, input_px=32)
+    torch.manual_seed(0)
+    net = KeypointUNet(cfg)
+    plain = save_unet(net, tmp_path / "plain.pt", {"train_config": {"flip_p": 0.0}})
+    mirrored = save_unet(net, tmp_path / "mirrored.pt", {"train_config": {"flip_p": 0.5}})
+    assert not trained_with_mirror(plain) and trained_with_mirror(mirrored)
+    assert not UNetKeypointDetector(plain).mirror_average and UNetKeypointDetector(mirrored).mirror_average
+    assert UNetKeypointDetector(plain, mirror_average=True).mirror_average
+    # The averaged answer differs from the single pass (the untrained net is not mirror-symmetric)
+    # and keeps the detector's output contract.
+    frame = render_flat_frame(overhead_camera(), [tshirt_outline()])
+    mask = FabricMasker().mask(frame)
+    a = UNetKeypointDetector(mirrored, bf16=False).detect(frame, mask, "tshirt")
+    b = UNetKeypointDetector(plain, bf16=False).detect(frame, mask, "tshirt")
+    assert [k.uv_px for k in a.keypoints] != [k.uv_px for k in b.keypoints]
+    assert all(0.0 <= k.confidence <= 1.0 for k in a.keypoints)
