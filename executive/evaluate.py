@@ -20,6 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from executive.weights import keypoint_weights_option
 from kinematics.errors import ConfigError
 from trees.config import PrimitivePolicyConfig
 
@@ -50,7 +51,8 @@ class TrialSpec:
         return ["--tree", self.tree, "--fabric", self.fabric, "--init", self.init, "--seed", str(self.seed),
                 "--max-actions", str(self.max_actions), "--policy", self.policy, "--s1", str(self.s1),
                 "--out", str(self.out_dir)] + (
-                    [] if self.keypoint_weights is None else ["--keypoint-weights", str(self.keypoint_weights)])
+                    ["--heuristic-keypoints"] if self.keypoint_weights is None
+                    else ["--keypoint-weights", str(self.keypoint_weights)])
 
 
 def run_trial(spec: TrialSpec) -> dict:
@@ -230,7 +232,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--after", type=int, default=5, help="also report coverage after this many actions")
     p.add_argument("--out", type=Path, default=None, help="default runs/eval-<fabric>-<init>-<task>/")
     p.add_argument("--keypoint-weights", type=Path, default=None,
-                   help="learned keypoint detector weights for every trial (default: the geometric heuristic)")
+                   help="keypoint UNet weights for every trial (default: the shipped perception/weights/keypoints_unet.pt)")
+    p.add_argument("--heuristic-keypoints", action="store_true",
+                   help="every trial uses the geometric keypoint heuristic (the baseline) instead of the UNet")
     return p
 
 
@@ -265,15 +269,16 @@ def main(argv: list[str] | None = None) -> int:
     try:
         policies = _validate(a)
         seeds = _seeds(a)
+        keypoint_weights = keypoint_weights_option(a.keypoint_weights, a.heuristic_keypoints)
     except ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
     out = a.out or Path("runs") / f"eval-{a.fabric}-{a.init}-{a.task}"
-    if a.keypoint_weights is not None and not a.keypoint_weights.is_file():
-        print(f"error: keypoint detector weights file {str(a.keypoint_weights)!r} does not exist", file=sys.stderr)
+    if keypoint_weights is not None and not keypoint_weights.is_file():
+        print(f"error: keypoint detector weights file {str(keypoint_weights)!r} does not exist", file=sys.stderr)
         return EXIT_USAGE
     specs = [TrialSpec(a.fabric, a.init, pol, seed, a.task, a.max_actions, a.s1,
-                       out / "trials" / pol.replace("+", "_") / f"seed-{seed}", a.keypoint_weights)
+                       out / "trials" / pol.replace("+", "_") / f"seed-{seed}", keypoint_weights)
              for pol in policies for seed in seeds]
     done = [d for d in (load_done(s) for s in specs) if d is not None]
     todo = [s for s in specs if load_done(s) is None]
@@ -301,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
     stats = aggregate(results, a.after)
     meta = {"fabric": a.fabric, "init": a.init, "task": a.task, "trials": len(seeds), "seeds": seeds, "max_actions": a.max_actions,
             "s1": a.s1, "seed_base": a.seed_base,
-            "keypoint_detector": "heuristic" if a.keypoint_weights is None else str(a.keypoint_weights),
+            "keypoint_detector": "heuristic" if keypoint_weights is None else str(keypoint_weights),
             "command": "python -m executive.evaluate " + " ".join(argv if argv is not None else sys.argv[1:])}
     (out / "results.json").write_text(json.dumps({"meta": meta, "policies": stats,
                                                   "trials": [{k: v for k, v in r.items() if k != "action_log"}

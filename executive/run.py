@@ -56,7 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="arm pose between actions: retract (out of the overhead view) or the kinematics home")
     p.add_argument("--dump-only", action="store_true", help="write the tree dumps and exit without running")
     p.add_argument("--keypoint-weights", type=Path, default=None,
-                   help="learned keypoint detector weights (default: the geometric heuristic)")
+                   help="keypoint UNet weights (default: the shipped perception/weights/keypoints_unet.pt)")
+    p.add_argument("--heuristic-keypoints", action="store_true",
+                   help="use the geometric keypoint heuristic (the baseline) instead of the UNet")
     p.add_argument("--grasp-weights", type=Path, default=None,
                    help="learned grasp-policy weights (default: the geometric baseline)")
     return p
@@ -96,7 +98,10 @@ def parse_options(argv: list[str] | None) -> RunOptions:
         unfold = replace(unfold, flat_gate=PAPER_GATE, stall_escape=replace(unfold.stall_escape, enabled=False))
     config = replace(base, seed=a.seed, unfold=unfold)
     out = a.out or Path("runs") / f"{a.tree}-{datetime.now(timezone.utc):%Y%m%d-%H%M%S}"
-    return RunOptions(a.tree, fabric, a.init, a.seed, out, a.gui, a.dump_only, config, a.keypoint_weights,
+    from executive.weights import keypoint_weights_option
+
+    keypoint_weights = keypoint_weights_option(a.keypoint_weights, a.heuristic_keypoints)
+    return RunOptions(a.tree, fabric, a.init, a.seed, out, a.gui, a.dump_only, config, keypoint_weights,
                       a.grasp_weights, a.park)
 
 

@@ -90,3 +90,16 @@ def test_paper_gate_turns_our_unfold_additions_off():
     paper = parse_options(["--tree", "fold_towel", "--paper-gate"]).config.unfold
     assert paper.flat_gate == PAPER_GATE and paper.flat_gate.bar_for("towel") is None
     assert not paper.stall_escape.enabled
+
+
+def test_the_shipped_unet_is_the_default_keypoint_detector(capsys, tmp_path):
+    from executive.run import parse_options
+    from perception.keypoints.unet import DEFAULT_WEIGHTS
+
+    assert parse_options(["--tree", "fold_tshirt"]).keypoint_weights == DEFAULT_WEIGHTS
+    assert parse_options(["--tree", "fold_tshirt", "--heuristic-keypoints"]).keypoint_weights is None
+    other = tmp_path / "w.pt"
+    assert parse_options(["--tree", "fold_tshirt", "--keypoint-weights", str(other)]).keypoint_weights == other
+    rc = main(["--heuristic-keypoints", "--keypoint-weights", str(other), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "exclude each other" in err

@@ -80,7 +80,9 @@ def test_keypoint_weights_reach_every_trial_command(tmp_path):
     spec = TrialSpec("towel", "mild", "multi", 3, "fold", 20, 0.65, tmp_path / "t", w)
     argv = spec.argv()
     assert argv[argv.index("--keypoint-weights") + 1] == str(w)
-    assert "--keypoint-weights" not in TrialSpec("towel", "mild", "multi", 3, "fold", 20, 0.65, tmp_path / "t").argv()
+    heuristic = TrialSpec("towel", "mild", "multi", 3, "fold", 20, 0.65, tmp_path / "t").argv()
+    # No weights means the heuristic, said explicitly: the run's own default is the shipped UNet.
+    assert "--keypoint-weights" not in heuristic and "--heuristic-keypoints" in heuristic
 
 
 def test_seeds_option_runs_exactly_those_seeds(tmp_path, capsys):
