@@ -9,10 +9,10 @@ from kinematics.errors import ConfigError, FabricFoldError, MissingWeights
 from trees.deps import PerceptionKit, default_perception
 
 
-def _check(path: Path, what: str) -> None:
+def _check(path: Path, what: str, baseline_hint: str) -> None:
     if not Path(path).is_file():
         raise MissingWeights(f"{what} weights file {str(path)!r} does not exist (train the net first, "
-                             f"or leave the option out to use the geometric baseline)")
+                             f"or {baseline_hint} to use the geometric baseline)")
 
 
 def _load(loader, path: Path, what: str):
@@ -47,7 +47,7 @@ def perception_for(keypoint_weights: Path | None, grasp_weights: Path | None) ->
     if keypoint_weights is None and grasp_weights is None:
         return kit
     if keypoint_weights is not None:
-        _check(keypoint_weights, "keypoint detector")
+        _check(keypoint_weights, "keypoint detector", "pass --heuristic-keypoints")
         try:
             from perception.keypoints.learned import LearnedKeypointDetector
         except ImportError as e:
@@ -55,7 +55,7 @@ def perception_for(keypoint_weights: Path | None, grasp_weights: Path | None) ->
         kit = PerceptionKit(kit.masker, _load(LearnedKeypointDetector.from_weights, keypoint_weights,
                                                  "keypoint detector"), kit.grasp_policy)
     if grasp_weights is not None:
-        _check(grasp_weights, "grasp policy")
+        _check(grasp_weights, "grasp policy", "leave --grasp-weights out")
         try:
             from perception.grasping.learned import ValueMapPolicy
         except ImportError as e:

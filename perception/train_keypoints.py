@@ -32,8 +32,8 @@ from perception.keypoints.dataset import KeypointSample, read_coco
 from perception.keypoints.heuristic import HeuristicKeypointDetector
 from perception.keypoints.mirror import mirror_labels, mirrored_average
 from perception.keypoints.unet import (ALL_KEYPOINTS, DEFAULT_MIN_PEAK_MASS, DEFAULT_WEIGHTS, KeypointUNet,
-                                       UNetConfig, channels_of, decode_heatmaps, keypoint_decision, load_unet,
-                                       save_unet, trained_with_mirror)
+                                       UNetConfig, channels_of, decode_heatmaps, keypoint_decision,
+                                       load_unet_checkpoint, save_unet, trained_with_mirror)
 from perception.make_keypoint_dataset import DEFAULT_OUT
 from perception.mask import FabricMasker
 from perception.progress import Progress
@@ -300,8 +300,8 @@ def train(net: KeypointUNet, train_items: list[Prepared], tcfg: TrainConfig, log
 
 
 def _eval_only(args, val_s: list[KeypointSample], masker: FabricMasker) -> int:
-    net = load_unet(args.out)
-    mirror = trained_with_mirror(args.out)
+    net, saved = load_unet_checkpoint(args.out)
+    mirror = trained_with_mirror(saved)
     val_items = prepare(val_s, args.data, net.config, masker, "preparing val", baseline=HeuristicKeypointDetector())
     report = {"weights": str(args.out), "min_peak_mass": args.min_peak_mass, "mirror_average": mirror,
               "val_fp32": evaluate(net, val_items, net.config, bf16=False, min_peak_mass=args.min_peak_mass,

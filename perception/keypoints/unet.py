@@ -117,7 +117,8 @@ def keypoint_decision(vis_prob: np.ndarray, peak_mass: np.ndarray, min_confidenc
     return conf, (vis_prob >= min_confidence) & (peak_mass >= min_peak_mass)
 
 
-def load_unet(weights_path: Path) -> KeypointUNet:
+def load_unet_checkpoint(weights_path: Path) -> tuple[KeypointUNet, dict]:
+    """The net (in eval mode) and the record it was saved with (``save_unet``'s ``meta``)."""
     path = Path(weights_path)
     if not path.is_file():
         raise MissingWeights(f"keypoint UNet weights not found at {path}; train them with `{TRAIN_COMMAND}` "
@@ -126,19 +127,20 @@ def load_unet(weights_path: Path) -> KeypointUNet:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
         net = KeypointUNet(UNetConfig(**ckpt["config"]))
         net.load_state_dict(ckpt["state_dict"])
-    except (KeyError, RuntimeError, TypeError, ValueError) as e:
+        meta = dict(ckpt.get("meta") or {})
+    except (KeyError, RuntimeError, TypeError, ValueError, AttributeError) as e:
         raise PerceptionError(f"{path} is not a keypoint UNet checkpoint this code can load: {e}") from e
-    return net.eval()
+    return net.eval(), meta
 
 
-def trained_with_mirror(weights_path: Path) -> bool:
-    """Whether the checkpoint's training used the mirror augmentation (its recorded ``flip_p`` > 0);
+def load_unet(weights_path: Path) -> KeypointUNet:
+    return load_unet_checkpoint(weights_path)[0]
+
+
+def trained_with_mirror(meta: dict) -> bool:
+    """Whether a checkpoint's record says its training used the mirror augmentation (``flip_p`` > 0);
     only such a net has learned mirror images, so only its answers are averaged with them."""
-    try:
-        meta = torch.load(Path(weights_path), map_location="cpu", weights_only=True).get("meta", {})
-    except (OSError, RuntimeError, AttributeError) as e:
-        raise PerceptionError(f"{weights_path} is not a keypoint UNet checkpoint this code can load: {e}") from e
-    return float(meta.get("train_config", {}).get("flip_p", 0.0)) > 0.0
+    return float((meta.get("train_config") or {}).get("flip_p", 0.0)) > 0.0
 
 
 def save_unet(net: KeypointUNet, path: Path, meta: dict | None = None) -> Path:
@@ -159,9 +161,12 @@ class UNetKeypointDetector:
         """``mirror_average``: also run the crop's mirror image and average the two
         (``keypoints.mirror``); None = when the weights were trained with mirrored images
         (``trained_with_mirror``; a ``net`` given directly: no)."""
-        self.net = net.eval() if net is not None else load_unet(Path(weights_path))
+        if net is not None:
+            self.net, meta = net.eval(), {}
+        else:
+            self.net, meta = load_unet_checkpoint(Path(weights_path))
         if mirror_average is None:
-            mirror_average = net is None and trained_with_mirror(Path(weights_path))
+            mirror_average = trained_with_mirror(meta)
         self.net = self.net.to(memory_format=torch.channels_last)  # the layout oneDNN's bf16 kernels want
         self.config = self.net.config
         self.min_confidence = float(min_confidence)

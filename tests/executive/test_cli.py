@@ -44,6 +44,8 @@ def test_missing_weights_file_exit_2(capsys, tmp_path):
     assert main(["--keypoint-weights", str(missing), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and str(missing) in err and "does not exist" in err
+    # The way out it names must be one: leaving the option out now gives the shipped UNet.
+    assert "--heuristic-keypoints" in err
 
 
 @pytest.mark.parametrize("tree", ["fold_tshirt", "fold_towel", "unfold"])

@@ -90,14 +90,15 @@ def test_learned_alias_loads_weights_for_the_executive(tmp_path):
 
 
 def test_mirror_averaging_follows_how_the_weights_were_trained(tmp_path):
-    from perception.keypoints.unet import trained_with_mirror
+    from perception.keypoints.unet import load_unet_checkpoint, trained_with_mirror
 
     cfg = UNetConfig(base_channels=4, levels=2, input_px=32)
     torch.manual_seed(0)
     net = KeypointUNet(cfg)
     plain = save_unet(net, tmp_path / "plain.pt", {"train_config": {"flip_p": 0.0}})
     mirrored = save_unet(net, tmp_path / "mirrored.pt", {"train_config": {"flip_p": 0.5}})
-    assert not trained_with_mirror(plain) and trained_with_mirror(mirrored)
+    assert not trained_with_mirror(load_unet_checkpoint(plain)[1])
+    assert trained_with_mirror(load_unet_checkpoint(mirrored)[1])
     assert not UNetKeypointDetector(plain).mirror_average and UNetKeypointDetector(mirrored).mirror_average
     assert UNetKeypointDetector(plain, mirror_average=True).mirror_average
     # The averaged answer differs from the single pass (the untrained net is not mirror-symmetric)
