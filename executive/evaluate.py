@@ -115,8 +115,8 @@ def aggregate(trials: list[dict], after_n: int) -> dict:
     out = {}
     for policy in sorted({t["policy"] for t in trials}, key=POLICIES.index):
         rows = [t for t in trials if t["policy"] == policy and t.get("coverage_final") is not None]
-        curves = [coverage_curve(t) for t in rows]
-        curves = [c for c in curves if c]
+        row_curves = [coverage_curve(t) for t in rows]
+        curves = [c for c in row_curves if c]
         folded = [bool(t.get("folded")) for t in rows]
         used: dict[str, int] = {}
         for t in rows:
@@ -128,7 +128,7 @@ def aggregate(trials: list[dict], after_n: int) -> dict:
         m_after, s_after, _ = _mean_std(coverage_after(c, after_n) for c in curves)
         unfolded = [t.get("coverage_after_unfold") or t["coverage_final"] for t in rows]
         m_unf, s_unf, _ = _mean_std(unfolded)
-        acted = [(t, c) for t, c in zip(rows, (coverage_curve(t) for t in rows)) if c and not unfolded_at_start(t)]
+        acted = [(t, c) for t, c in zip(rows, row_curves) if c and not unfolded_at_start(t)]
         m_acted, s_acted, n_acted = _mean_std(coverage_after(c, after_n) for _, c in acted)
         out[policy] = {
             "trials": n, "failed_to_run": sum(1 for t in trials if t["policy"] == policy) - n,

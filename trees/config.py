@@ -29,11 +29,11 @@ def check_fabric(fabric: str) -> str:
 
 
 # The paper's Table 1 baselines beside its multi-primitive policy: one primitive only, or the two
-# quasi-static ones chosen by Eq. 4.
-POLICY_MODES = ("multi", "fling", "pp", "pd", "pp+pd")
-# The primitives each policy may execute (a fallback never leaves its policy's set).
+# quasi-static ones chosen by Eq. 4; each with the primitives it may execute (a fallback never
+# leaves its policy's set).
 POLICY_PRIMITIVES = {"multi": ("fling", "pick_place", "pick_drag"), "fling": ("fling",), "pp": ("pick_place",),
                      "pd": ("pick_drag",), "pp+pd": ("pick_place", "pick_drag")}
+POLICY_MODES = tuple(POLICY_PRIMITIVES)
 
 
 @dataclass(frozen=True)
