@@ -27,7 +27,7 @@ import torch.nn.functional as F
 
 from kinematics.errors import FabricFoldError, PerceptionError
 from perception.keypoints.assign import canonical_towel_order, decode_distinct
-from perception.keypoints.crop import CropTransform, crop_for_mask, crop_input
+from perception.keypoints.crop import HEIGHT_SCALE_M, CropTransform, crop_for_mask, crop_input, height_channel
 from perception.keypoints.dataset import KeypointSample, read_coco
 from perception.keypoints.heuristic import HeuristicKeypointDetector
 from perception.keypoints.mirror import mirror_labels, mirrored_average
@@ -35,7 +35,7 @@ from perception.keypoints.unet import (ALL_KEYPOINTS, DEFAULT_MIN_PEAK_MASS, DEF
                                        UNetConfig, channels_of, decode_heatmaps, keypoint_decision,
                                        load_unet_checkpoint, save_unet, trained_with_mirror)
 from perception.make_keypoint_dataset import DEFAULT_OUT
-from perception.mask import FabricMasker
+from perception.mask import FabricMasker, HeightMapper
 from perception.progress import Progress
 
 
@@ -66,6 +66,7 @@ class Prepared:
     fabric: str
     baseline_uv_px: np.ndarray | None = None  # the heuristic detector's answer, for comparison
     baseline_visible: np.ndarray | None = None
+    height: np.ndarray | None = None  # (S', S') float16 ``height_channel`` crop, for 5-channel nets
 
 
 _CONTEXT = 1.25
@@ -76,6 +77,7 @@ def prepare(samples: list[KeypointSample], root: Path, cfg: UNetConfig, masker: 
     """Load, mask and crop every sample; with ``baseline`` (a KeypointDetector) also store its
     full-resolution answer so the report can compare it on the same images."""
     out = []
+    heights = HeightMapper()
     bar = Progress(len(samples), label)
     for s in samples:
         frame = s.load_frame(root)
@@ -104,8 +106,11 @@ def prepare(samples: list[KeypointSample], root: Path, cfg: UNetConfig, masker: 
             ks = baseline.detect(frame, m, s.fabric)
             for c, k in zip(channels_of(s.fabric), ks.keypoints):
                 b_uv[c], b_vis[c] = k.uv_px, k.visible
+        h = None
+        if cfg.uses_height:
+            h = big.warp(height_channel(heights.height_m(frame, masker.config.table_z_m))).astype(np.float16)
         out.append(Prepared(big.warp(frame.rgb), big.warp(m.astype(np.uint8) * 255), big, uv, vis, active, s.fabric,
-                            b_uv, b_vis))
+                            b_uv, b_vis, h))
         bar.update(1)
     bar.close()
     return out
@@ -123,11 +128,16 @@ def make_batch(items: list[Prepared], cfg: UNetConfig, rng: np.random.Generator 
         inner = CropTransform((o, o), S / inner_side, S)
         if rng is not None:
             inner = inner.jittered(rng)
-        x = crop_input(it.rgb, it.mask > 127, inner)
+        x = crop_input(it.rgb, it.mask > 127, inner, None if it.height is None else it.height.astype(np.float32))
         if rng is not None:
             x[:3] = x[:3] * rng.uniform(0.75, 1.25) + rng.uniform(-0.1, 0.1)
             x[:3] = x[:3][rng.permutation(3)] if rng.random() < 0.5 else x[:3]
             np.clip(x[:3], 0.0, 1.0, out=x[:3])
+            if len(x) == 5:
+                # the simulated depth is exact; a real one is off by a few mm of table calibration
+                # and ~1 mm of per-pixel noise, which must not be what the net keys on
+                x[4] += (rng.uniform(-0.002, 0.002) + rng.normal(0.0, 0.001, x[4].shape)) / HEIGHT_SCALE_M
+                np.clip(x[4], 0.0, 1.0, out=x[4])
         uv_c, vis = inner.to_crop(it.base.to_crop(it.uv_px)), it.visible
         if rng is not None and flip_p > 0 and rng.random() < flip_p:
             mirrored = mirror_labels(uv_c, vis, it.fabric, S)
@@ -328,6 +338,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lr", type=float, default=TrainConfig.lr)
     ap.add_argument("--base-channels", type=int, default=UNetConfig.base_channels)
     ap.add_argument("--input-px", type=int, default=UNetConfig.input_px)
+    ap.add_argument("--no-height", action="store_true",
+                    help="train on RGB + mask alone, without the depth image's height channel (4 input channels)")
     ap.add_argument("--no-bf16", action="store_true")
     ap.add_argument("--threads", type=int, default=2, help="torch threads (1 is faster on a loaded machine)")
     ap.add_argument("--max-minutes", type=float, default=45.0, help="wall-clock budget (the issue's 45 min)")
@@ -342,7 +354,8 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     try:
         train_s, val_s = read_coco(args.data / "train.json"), read_coco(args.data / "val.json")
-        ucfg = UNetConfig(base_channels=args.base_channels, input_px=args.input_px)
+        ucfg = UNetConfig(base_channels=args.base_channels, input_px=args.input_px,
+                          in_channels=4 if args.no_height else 5)
         tcfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, bf16=not args.no_bf16,
                            seed=args.seed, max_minutes=args.max_minutes, flip_p=args.flip_p)
         masker = FabricMasker()

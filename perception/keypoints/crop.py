@@ -61,13 +61,30 @@ def crop_for_mask(mask: np.ndarray, out_px: int = 128, margin_frac: float = 0.08
     return CropTransform((cu - side / 2, cv - side / 2), out_px / side, out_px)
 
 
-def crop_input(rgb: np.ndarray, mask: np.ndarray, crop: CropTransform) -> np.ndarray:
+# Height above the table maps to [0, 1] over this range: a single flat layer of the simulated cloth
+# rests ~6 mm up and a folded-over flap ~12 mm above that, far below the ceiling, while a crumpled
+# pile's top (which no keypoint decision needs resolved) saturates.
+HEIGHT_SCALE_M = 0.05
+
+
+def height_channel(height_m: np.ndarray) -> np.ndarray:
+    """Height above the table (m, NaN where the depth was invalid) -> float32 in [0, 1], NaN -> 0."""
+    h = np.asarray(height_m, dtype=np.float32) / np.float32(HEIGHT_SCALE_M)
+    return np.clip(np.nan_to_num(h, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
+
+
+def crop_input(rgb: np.ndarray, mask: np.ndarray, crop: CropTransform,
+               height: np.ndarray | None = None) -> np.ndarray:
     """(4, S, S) float32 net input: RGB in [0, 1] and the fabric mask (so the net need not
-    re-learn what the masker already knows)."""
+    re-learn what the masker already knows); with ``height`` (``height_channel``'s [0, 1] image)
+    a fifth channel, the depth image as height above the table: a corner folded onto the cloth
+    is a second layer there, while in a uniformly coloured RGB image it is all but invisible."""
     m = np.asarray(mask, dtype=np.uint8)
     rgb_c = crop.warp(np.asarray(rgb), cv2.INTER_LINEAR)
     m_c = crop.warp(m * 255, cv2.INTER_LINEAR)
-    x = np.empty((4, crop.out_px, crop.out_px), np.float32)
+    x = np.empty((4 if height is None else 5, crop.out_px, crop.out_px), np.float32)
     x[:3] = rgb_c.transpose(2, 0, 1) / 255.0
     x[3] = m_c / 255.0
+    if height is not None:
+        x[4] = crop.warp(np.asarray(height, dtype=np.float32), cv2.INTER_LINEAR)
     return x

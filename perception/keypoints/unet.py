@@ -2,7 +2,9 @@
 
 One net serves both fabrics: its outputs are the towel's 4 and the T-shirt's 6 keypoints
 (``ALL_KEYPOINTS``); ``detect`` reads the channels of the fabric asked for. Input: the crop around
-the fabric mask (``crop.py``) as RGB + mask at ``input_px``. Heatmaps are decoded with the argmax
+the fabric mask (``crop.py``) as RGB + mask + height above the table (the paper's network takes the
+RGB and the depth image) at ``input_px``; weights trained without the height channel
+(``in_channels=4``) still load and run on RGB + mask. Heatmaps are decoded with the argmax
 refined by a soft-argmax over the window around it (sub-pixel: 1 crop pixel is 2.5-4 image pixels),
 then mapped back to the 640 x 480 image. Visibility comes from a small head on the bottleneck, so
 "keypoint not detected" is a real answer.
@@ -22,9 +24,9 @@ from kinematics.errors import ConfigError, MissingWeights, PerceptionError
 from perception.keypoints.assign import canonical_towel_order, decode_distinct, decode_peaks, heatmap_probabilities
 from perception.keypoints.base import Keypoint, KeypointSet
 from perception.keypoints.channels import ALL_KEYPOINTS, channels_of  # noqa: F401 (the channel layout, re-exported)
-from perception.keypoints.crop import crop_for_mask, crop_input
+from perception.keypoints.crop import crop_for_mask, crop_input, height_channel
 from perception.keypoints.mirror import MIRROR_AVERAGED, mirrored_average
-from perception.mask import check_mask
+from perception.mask import HeightMapper, MaskConfig, check_mask
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent.parent / "weights" / "keypoints_unet.pt"
 TRAIN_COMMAND = "python -m perception.train_keypoints"
@@ -34,15 +36,21 @@ TRAIN_COMMAND = "python -m perception.train_keypoints"
 class UNetConfig:
     base_channels: int = 16
     levels: int = 4  # down/up levels (the bottleneck is input_px / 2**levels)
-    in_channels: int = 4  # RGB + mask
+    in_channels: int = 5  # RGB + mask + height above the table; 4: RGB + mask (older weights)
     input_px: int = 128
     margin_frac: float = 0.08  # crop margin around the mask's bounding box
 
     def __post_init__(self):
         if self.base_channels < 2 or not 1 <= self.levels <= 6:
             raise ConfigError(f"need base_channels >= 2 and 1 <= levels <= 6, got {self.base_channels}, {self.levels}")
+        if self.in_channels not in (4, 5):
+            raise ConfigError(f"in_channels must be 4 (RGB + mask) or 5 (RGB + mask + height), got {self.in_channels}")
         if self.input_px % (2 ** self.levels):
             raise ConfigError(f"input_px={self.input_px} must be divisible by 2**levels={2 ** self.levels}")
+
+    @property
+    def uses_height(self) -> bool:
+        return self.in_channels == 5
 
     @property
     def n_keypoints(self) -> int:
@@ -157,8 +165,10 @@ class UNetKeypointDetector:
 
     def __init__(self, weights_path: Path | str = DEFAULT_WEIGHTS, min_confidence: float = 0.5,
                  bf16: bool = True, threads: int | None = None, net: KeypointUNet | None = None,
-                 min_peak_mass: float = DEFAULT_MIN_PEAK_MASS, mirror_average: bool | None = None):
-        """``mirror_average``: also run the crop's mirror image and average the two
+                 min_peak_mass: float = DEFAULT_MIN_PEAK_MASS, mirror_average: bool | None = None,
+                 table_z_m: float = MaskConfig.table_z_m):
+        """``table_z_m``: the table top's world z, from which the height channel is measured.
+        ``mirror_average``: also run the crop's mirror image and average the two
         (``keypoints.mirror``); None = when the weights were trained with mirrored images
         (``trained_with_mirror``; a ``net`` given directly: no)."""
         if net is not None:
@@ -173,14 +183,20 @@ class UNetKeypointDetector:
         self.min_peak_mass = float(min_peak_mass)
         self.bf16 = bool(bf16)
         self.mirror_average = bool(mirror_average)
+        self.table_z_m = float(table_z_m)
+        self._heights = HeightMapper()
         if threads is not None:
             torch.set_num_threads(int(threads))
 
     @torch.no_grad()
     def predict_crop(self, x: np.ndarray, fabric: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(4, S, S) input -> (K, 2) crop-pixel uv, (K,) visibility probability, (K,) peak mass.
+        """(C, S, S) input (``crop_input``) -> (K, 2) crop-pixel uv, (K,) visibility probability, (K,) peak mass.
         With ``fabric``, no two of its keypoints are decoded onto one place and, with
         ``mirror_average``, the crop's mirror image is averaged in."""
+        if x.ndim != 3 or x.shape[0] != self.config.in_channels:
+            raise PerceptionError(f"the keypoint UNet takes ({self.config.in_channels}, S, S) crops "
+                                  f"({'RGB + mask + height' if self.config.uses_height else 'RGB + mask'}), "
+                                  f"got {tuple(x.shape)}")
         t = torch.from_numpy(np.ascontiguousarray(x))[None]
         mirrored = self.mirror_average and fabric in MIRROR_AVERAGED
         if mirrored:
@@ -202,7 +218,8 @@ class UNetKeypointDetector:
             raise PerceptionError(f"expected an RGBDFrame, got {type(frame).__name__}")
         m = check_mask(mask, shape=frame.depth_m.shape, min_pixels=20)
         crop = crop_for_mask(m, self.config.input_px, self.config.margin_frac)
-        uv_c, vis_prob, mass = self.predict_crop(crop_input(frame.rgb, m, crop), fabric)
+        height = height_channel(self._heights.height_m(frame, self.table_z_m)) if self.config.uses_height else None
+        uv_c, vis_prob, mass = self.predict_crop(crop_input(frame.rgb, m, crop, height), fabric)
         uv = crop.to_full(uv_c)
         conf, det = keypoint_decision(vis_prob, mass, self.min_confidence, self.min_peak_mass)
         if fabric == "towel":

@@ -61,10 +61,12 @@ def test_make_batch_mirrors_image_and_labels_together(tmp_path):
     vis = np.zeros(len(ALL_KEYPOINTS), bool)
     vis[_channel("tshirt", "left_sleeve")] = True
     active = np.array([f == "tshirt" for f, _ in ALL_KEYPOINTS])
-    item = Prepared(rgb, np.full((60, 60), 255, np.uint8), CropTransform((0.0, 0.0), 1.0, 60), uv, vis, active, "tshirt")
+    height = np.random.default_rng(1).uniform(0, 1, (60, 60)).astype(np.float16)
+    item = Prepared(rgb, np.full((60, 60), 255, np.uint8), CropTransform((0.0, 0.0), 1.0, 60), uv, vis, active, "tshirt",
+                    height=height)
     x0, uv0, vis0, _, _ = make_batch([item], cfg, np.random.default_rng(5), flip_p=0.0)
     x1, uv1, vis1, _, _ = make_batch([item], cfg, np.random.default_rng(5), flip_p=1.0)
-    assert torch.equal(x1, torch.flip(x0, dims=[3]))
+    assert x0.shape[1] == 5 and torch.equal(x1, torch.flip(x0, dims=[3]))  # the height channel too
     left, right = _channel("tshirt", "left_sleeve"), _channel("tshirt", "right_sleeve")
     assert vis1[0, right] and not vis1[0, left]
     assert float(uv1[0, right, 0]) == pytest.approx(47 - float(uv0[0, left, 0]), abs=1e-4)

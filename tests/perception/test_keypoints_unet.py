@@ -3,7 +3,8 @@ import pytest
 import torch
 
 from kinematics.errors import MissingWeights, PerceptionError
-from perception.keypoints.crop import CropTransform, crop_for_mask, crop_input
+from kinematics.errors import ConfigError
+from perception.keypoints.crop import HEIGHT_SCALE_M, CropTransform, crop_for_mask, crop_input, height_channel
 from perception.keypoints.unet import (ALL_KEYPOINTS, KeypointUNet, UNetConfig, UNetKeypointDetector, channels_of,
                                        decode_heatmaps, load_unet, save_unet)
 from perception.mask import FabricMasker
@@ -14,11 +15,24 @@ def test_forward_shapes_and_features():
     cfg = UNetConfig(base_channels=4, levels=3, input_px=64)
     net = KeypointUNet(cfg).eval()
     with torch.no_grad():
-        heat, vis = net(torch.zeros(2, 4, 64, 64))
-        feats = net.features(torch.zeros(1, 4, 64, 64))
+        heat, vis = net(torch.zeros(2, 5, 64, 64))
+        feats = net.features(torch.zeros(1, 5, 64, 64))
     assert heat.shape == (2, len(ALL_KEYPOINTS), 64, 64) and vis.shape == (2, len(ALL_KEYPOINTS))
     assert feats.shape == (1, 4, 64, 64)
     assert len(channels_of("towel")) == 4 and len(channels_of("tshirt")) == 6
+
+
+def test_input_channels_are_rgb_mask_and_height():
+    assert UNetConfig().in_channels == 5 and UNetConfig().uses_height
+    assert not UNetConfig(in_channels=4).uses_height
+    with pytest.raises(ConfigError, match="in_channels"):
+        UNetConfig(in_channels=3)
+
+
+def test_height_channel_scales_clips_and_zeroes_invalid_depth():
+    h = np.array([[np.nan, -0.01, 0.006, 0.018, 0.2]])
+    assert np.allclose(height_channel(h), [[0.0, 0.0, 0.006 / HEIGHT_SCALE_M, 0.018 / HEIGHT_SCALE_M, 1.0]])
+    assert height_channel(h).dtype == np.float32
 
 
 @pytest.mark.parametrize("u,v", [(10.0, 20.0), (33.3, 7.6), (50.75, 41.2)])
@@ -38,6 +52,11 @@ def test_crop_round_trip_and_input():
     assert np.allclose(crop.to_full(crop.to_crop(pts)), pts)
     x = crop_input(frame.rgb, mask, crop)
     assert x.shape == (4, 128, 128) and x.dtype == np.float32
+    # the fifth channel is the height image warped like the others: the cloth stands up, the table not
+    height = np.where(mask, 0.5, 0.0).astype(np.float32)
+    x5 = crop_input(frame.rgb, mask, crop, height)
+    assert x5.shape == (5, 128, 128) and np.allclose(x5[:4], x)
+    assert np.allclose(x5[4][x[3] == 1.0], 0.5, atol=1e-3) and np.allclose(x5[4][x[3] == 0.0], 0.0, atol=1e-3)
     # the mask's bounding box fills the crop up to the margin on its longer side
     vs, us = np.nonzero(x[3] > 0.5)
     assert max(np.ptp(us), np.ptp(vs)) == pytest.approx(128 / 1.16, abs=3)
@@ -77,6 +96,36 @@ def test_save_load_round_trip_and_detect_output(tmp_path):
     assert all(0.0 <= k.confidence <= 1.0 for k in ks.keypoints)
     with pytest.raises(PerceptionError, match="fabric"):
         det.detect(frame, FabricMasker().mask(frame), "sock")
+    with pytest.raises(PerceptionError, match=r"RGB \+ mask \+ height"):
+        det.predict_crop(np.zeros((4, 32, 32), np.float32), "tshirt")
+
+
+def test_rgb_and_mask_weights_still_load_and_run(tmp_path):
+    """Weights of a 4-channel net (trained before the height channel) run on RGB + mask."""
+    path = save_unet(KeypointUNet(UNetConfig(base_channels=4, levels=2, input_px=32, in_channels=4)), tmp_path / "w.pt")
+    det = UNetKeypointDetector(path, bf16=False)
+    assert not det.config.uses_height
+    frame = render_flat_frame(overhead_camera(), [tshirt_outline()])
+    assert len(det.detect(frame, FabricMasker().mask(frame), "tshirt").keypoints) == 6
+
+
+def test_detector_feeds_the_depth_image_as_height(tmp_path, monkeypatch):
+    """The 5-channel detector's fifth channel is the frame's height above the table: lifting the
+    table (the same depth image, measured from 1 cm higher) lowers it by 1 cm / HEIGHT_SCALE_M."""
+    path = save_unet(KeypointUNet(UNetConfig(base_channels=4, levels=2, input_px=32)), tmp_path / "w.pt")
+    frame = render_flat_frame(overhead_camera(), [tshirt_outline()])
+    mask = FabricMasker().mask(frame)
+    seen = []
+    for table_z in (0.0, 0.01):
+        det = UNetKeypointDetector(path, bf16=False, table_z_m=table_z)
+        real = det.predict_crop
+        monkeypatch.setattr(det, "predict_crop", lambda x, fabric=None, real=real: (seen.append(x), real(x, fabric))[1])
+        det.detect(frame, mask, "tshirt")
+    a, b = seen
+    inside = a[3] > 0.99
+    assert a.shape == (5, 32, 32) and np.all(a[4][inside] > 0)
+    expected = np.clip(a[4][inside] - 0.01 / HEIGHT_SCALE_M, 0, 1)
+    assert np.allclose(b[4][inside], expected, atol=1e-4)
 
 
 def test_learned_alias_loads_weights_for_the_executive(tmp_path):

@@ -153,7 +153,7 @@ def test_shared_extractor_starts_from_keypoint_unet_weights(tmp_path):
     from perception.keypoints.unet import KeypointUNet, UNetConfig, save_unet
 
     torch.manual_seed(1)
-    kp = KeypointUNet(UNetConfig(base_channels=8, levels=2))
+    kp = KeypointUNet(UNetConfig(base_channels=8, levels=2, in_channels=4))  # the value net's RGB + mask input
     path = save_unet(kp, tmp_path / "kp.pt")
     net = GraspValueNet(ValueNetConfig(base_channels=8, unet_levels=2))
     net.load_backbone_from_keypoints(path)
@@ -164,5 +164,8 @@ def test_shared_extractor_starts_from_keypoint_unet_weights(tmp_path):
         assert torch.allclose(net.backbone.features(x), kp.features(x))
     with pytest.raises(ConfigError, match="does not match"):
         GraspValueNet(ValueNetConfig(base_channels=16, unet_levels=2)).load_backbone_from_keypoints(path)
+    with_height = save_unet(KeypointUNet(UNetConfig(base_channels=8, levels=2)), tmp_path / "kp5.pt")
+    with pytest.raises(ConfigError, match="in_channels=5"):
+        GraspValueNet(ValueNetConfig(base_channels=8, unet_levels=2)).load_backbone_from_keypoints(with_height)
     with pytest.raises(ConfigError, match="only the 'unet'"):
         GraspValueNet(SMALL_FCN).load_backbone_from_keypoints(path)
