@@ -2,7 +2,7 @@
 
     python -m benchmarks.sim                 # ms per physics step + scripted-episode real-time factor
     python -m benchmarks.sim --levers        # same episode with each speed lever switched off
-    python -m benchmarks.sim --resolution [--trials 5] [--episode place|fling] [--fork-dir DIR]
+    python -m benchmarks.sim --resolution [--trials 5] [--seed-start 0] [--episode place|fling] [--fork-dir DIR] [--log F]
                                              # mean final coverage over seeded starts: default vs 2x finer mesh
     python -m benchmarks.sim --replay DIR [--grasp-layer-spread 0.03]
                                              # the fling episode's pick & place alone, from --fork-dir's states
@@ -367,12 +367,28 @@ def run_replay(fork_dir, layer_spread_m: float | None = None, place_goal: str = 
               f"({time.perf_counter() - t:.0f} s wall)", flush=True)
 
 
-def run_resolution(kinds, trials: int, episodes=("place", "fling"), fork_dir=None) -> bool:
+def _read_resolution_log(path) -> dict:
+    """{(kind, episode, edge scale, seed): final coverage} from a ``--resolution --log`` file."""
+    done = {}
+    if path is not None and Path(path).exists():
+        for line in Path(path).read_text().splitlines():
+            if line.strip():
+                r = json.loads(line)
+                done[(r["kind"], r["episode"], r["edge_scale"], r["seed"])] = r["coverage_final"]
+    return done
+
+
+def run_resolution(kinds, trials: int, episodes=("place", "fling"), fork_dir=None, seed_start: int = 0,
+                   log_path=None) -> bool:
     """Mean final coverage over ``trials`` seeded flat starts, default mesh vs 2x finer (half the
     edge, 480 Hz). The fling episode is chaotic (one trajectory says little), the corner place is not.
-    ``fork_dir``: save each fling episode's cloth after the fling's settle there (``run_replay``)."""
-    print(f"coverage after the same episodes, {trials} seeded flat starts each: default mesh vs 2x finer "
-          "(half the edge length, 480 Hz):", flush=True)
+    ``fork_dir``: save each fling episode's cloth after the fling's settle there (``run_replay``).
+    ``log_path``: a JSON-lines record per episode; a rerun skips the episodes it holds (a 2x finer
+    fling episode takes minutes)."""
+    seeds = range(seed_start, seed_start + trials)
+    print(f"coverage after the same episodes, seeds {seeds.start}..{seeds.stop - 1} (seeded flat starts): default "
+          "mesh vs 2x finer (half the edge length, 480 Hz):", flush=True)
+    done = _read_resolution_log(log_path)
     all_ok = True
     for kind in kinds:
         finals = {}
@@ -382,17 +398,30 @@ def run_resolution(kinds, trials: int, episodes=("place", "fling"), fork_dir=Non
             print(f"  {kind:6s} {label:14s} edge {cfg.garment.edge_m * 1000:.1f} mm loads springs: elastic "
                   f"{k.elastic_n_per_m:g} N/m, damping {k.damping_n_s_per_m:g} N s/m, bending {k.bending_n_per_m:g} N/m "
                   "(sim.material)", flush=True)
-            for seed in range(trials):
-                if "place" in episodes:
-                    r = place_episode(cfg, seed, label)
-                    finals.setdefault(("place", scale), []).append(r.coverage_final)
-                    print(f"  {kind:6s} {label:14s} place seed {seed}  nodes {r.nodes:4d}  coverage lifted "
-                          f"{r.coverage_lifted:.3f} final {r.coverage_final:.3f}  ({r.wall_s:.0f} s wall)", flush=True)
-                if "fling" in episodes:
-                    fork = None if fork_dir is None else _fork_file(fork_dir, kind, cfg.garment.edge_m, seed)
-                    e = scripted_episode(cfg, f"{label} seed {seed}", start_seed=seed, fork_path=fork)
-                    finals.setdefault(("fling", scale), []).append(e.coverage_final)
-                    _print_episode(e)
+            for seed in seeds:
+                for ep in ("place", "fling"):
+                    if ep not in episodes:
+                        continue
+                    key = (kind, ep, scale, seed)
+                    if key in done:
+                        finals.setdefault((ep, scale), []).append(done[key])
+                        print(f"  {kind:6s} {label:14s} {ep} seed {seed}  final {done[key]:.3f}  (from {log_path})")
+                        continue
+                    if ep == "place":
+                        r = place_episode(cfg, seed, label)
+                        final = r.coverage_final
+                        print(f"  {kind:6s} {label:14s} place seed {seed}  nodes {r.nodes:4d}  coverage lifted "
+                              f"{r.coverage_lifted:.3f} final {r.coverage_final:.3f}  ({r.wall_s:.0f} s wall)", flush=True)
+                    else:
+                        fork = None if fork_dir is None else _fork_file(fork_dir, kind, cfg.garment.edge_m, seed)
+                        e = scripted_episode(cfg, f"{label} seed {seed}", start_seed=seed, fork_path=fork)
+                        final = e.coverage_final
+                        _print_episode(e)
+                    finals.setdefault((ep, scale), []).append(final)
+                    if log_path is not None:
+                        with open(log_path, "a") as f:
+                            f.write(json.dumps({"kind": kind, "episode": ep, "edge_scale": scale, "seed": seed,
+                                                "coverage_final": final}) + "\n")
         for ep in episodes:
             all_ok &= _compare(f"{kind} {ep} episode final coverage", finals[(ep, 1.0)], finals[(ep, 0.5)])
     return all_ok
@@ -552,9 +581,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=None, help="stability: default 50; drift: default 10")
     ap.add_argument("--trials", type=int, default=5, help="resolution: seeded starts per mesh")
     ap.add_argument("--episode", action="append", choices=("place", "fling"), help="resolution: which episodes")
-    ap.add_argument("--seed-start", type=int, default=0)
+    ap.add_argument("--seed-start", type=int, default=0, help="stability, drift, resolution: the first seed")
     ap.add_argument("--state", action="append", dest="state_names", help="stability: only these states")
-    ap.add_argument("--log", help="stability: JSON-lines log, one record per seed; resumes from it")
+    ap.add_argument("--log", help="stability, resolution: JSON-lines log, one record per seed/episode; resumes from it")
     ap.add_argument("--fork-dir", help="resolution: save each fling episode's cloth after the fling's settle here")
     ap.add_argument("--replay", metavar="DIR", help="replay the fling episode's pick & place from --fork-dir's states")
     ap.add_argument("--grasp-layer-spread", type=float, default=None, help="replay: WorldConfig.grasp_layer_spread_m")
@@ -577,7 +606,8 @@ def main(argv=None) -> int:
     elif a.resolution:
         if a.fork_dir:
             Path(a.fork_dir).mkdir(parents=True, exist_ok=True)
-        return 0 if run_resolution(kinds, a.trials, tuple(a.episode or ("place", "fling")), a.fork_dir) else 1
+        return 0 if run_resolution(kinds, a.trials, tuple(a.episode or ("place", "fling")), a.fork_dir,
+                                   a.seed_start, a.log) else 1
     else:
         run_speed(kinds)
     return 0
