@@ -20,6 +20,11 @@ def test_forward_shapes_and_features():
     assert heat.shape == (2, len(ALL_KEYPOINTS), 64, 64) and vis.shape == (2, len(ALL_KEYPOINTS))
     assert feats.shape == (1, 4, 64, 64)
     assert len(channels_of("towel")) == 4 and len(channels_of("tshirt")) == 6
+    # under bf16 autocast the backbone runs in bf16 but the heads' logits stay fp32 (sub-pixel decoding)
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
+        heat_b, vis_b = net(torch.rand(1, 5, 64, 64))
+        assert net.features(torch.rand(1, 5, 64, 64)).dtype == torch.bfloat16
+    assert heat_b.dtype == torch.float32 and vis_b.dtype == torch.float32
 
 
 def test_input_channels_are_rgb_mask_and_height():
