@@ -99,6 +99,13 @@ def latency(repeats: int, weights: Path, threads: int) -> None:
 def coverage_agreement(n_states: int) -> None:
     masker = FabricMasker()
     for kind in ("towel", "tshirt"):
+        # the executive's reference: a flat capture in a world of its own (executive.cell)
+        calib = _world(kind)
+        try:
+            calib.settle(1.0)
+            flat_capture = CoverageEstimator.from_flat_mask(masker.mask(calib.capture("overhead")))
+        finally:
+            calib.close()
         world = _world(kind)
         rows = []
         try:
@@ -116,20 +123,23 @@ def coverage_agreement(n_states: int) -> None:
                 fp = FootprintCoverageEstimator(world.garment.flat_area_m2).coverage(frame, m)
                 seg = frame.segmentation == world.cloth_body_id if frame.segmentation is not None else None
                 iou = float((seg & m).sum() / max((seg | m).sum(), 1)) if seg is not None else float("nan")
-                rows.append((name, mesh, eq1, fp, iou))
+                rows.append((name, mesh, eq1, fp, iou, flat_capture.coverage(m)))
         finally:
             world.close()
         if not rows:
             continue
         a = np.array([r[1:] for r in rows])
-        e1, ef = np.abs(a[:, 1] - a[:, 0]), np.abs(a[:, 2] - a[:, 0])
+        e1, ef, ec = np.abs(a[:, 1] - a[:, 0]), np.abs(a[:, 2] - a[:, 0]), np.abs(a[:, 4] - a[:, 0])
         print(f"{kind}: {len(rows)} states, mesh coverage {a[:, 0].min():.2f}-{a[:, 0].max():.2f}")
         print(f"  Eq.1 (flat-area reference) |image - mesh|: mean {e1.mean():.3f}, max {e1.max():.3f}")
+        print(f"  Eq.1 (flat-capture reference, the executive's) |image - mesh|: mean {ec.mean():.3f}, "
+              f"max {ec.max():.3f}")
         print(f"  footprint (depth-weighted)  |image - mesh|: mean {ef.mean():.3f}, max {ef.max():.3f}")
         print(f"  mask vs simulator segmentation IoU: mean {np.nanmean(a[:, 3]):.3f}, min {np.nanmin(a[:, 3]):.3f}")
         for name in sorted({r[0] for r in rows}):
             sel = np.array([r[0] == name for r in rows])
-            print(f"    {name:9s} n={sel.sum():2d}  Eq.1 err mean {e1[sel].mean():.3f}  footprint err mean {ef[sel].mean():.3f}")
+            print(f"    {name:9s} n={sel.sum():2d}  Eq.1 err mean {e1[sel].mean():.3f} (flat capture "
+                  f"{ec[sel].mean():.3f})  footprint err mean {ef[sel].mean():.3f}")
 
 
 def main(argv: list[str] | None = None) -> int:
