@@ -244,12 +244,17 @@ class TowelFoldConfig:
     place_fraction: float = 0.95
     n_folds: int = 2
     orientation: str = "across_arms"
+    # Where the folds after the first find the corners: "outline" (the folded rectangle's, from the
+    # mask; trees.fold_plans.towel_outline_corners) or "keypoints" (the detector's, as the first).
+    later_folds_from: str = "outline"
 
     def __post_init__(self):
         if self.orientation not in TOWEL_FOLD_ORIENTATIONS:
             raise ConfigError(f"towel fold orientation must be one of {TOWEL_FOLD_ORIENTATIONS}, "
                               f"got {self.orientation!r}")
         _fraction("place_fraction", self.place_fraction, 0.5, 1.0)
+        if self.later_folds_from not in ("outline", "keypoints"):
+            raise ConfigError(f"later_folds_from must be 'outline' or 'keypoints', got {self.later_folds_from!r}")
         if not isinstance(self.n_folds, int) or self.n_folds < 1:
             raise ConfigError(f"n_folds must be a positive integer, got {self.n_folds!r}")
 

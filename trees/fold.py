@@ -26,7 +26,7 @@ from trees.deps import PerceptionKit, SkillLeaves
 from trees.episode import AttemptSpec, BudgetGuard, ClearAttempt, RecordAttempt
 from trees.fold_plans import FoldStep
 from trees.recall import RecallKeypoints
-from trees.keys import ACTION_LOG_KEY, ATTEMPT_KEY, FAILURE_REASON_KEY, OBS_KEYPOINTS_KEY, PARAMS_KEYS
+from trees.keys import ACTION_LOG_KEY, ATTEMPT_KEY, FAILURE_REASON_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY, PARAMS_KEYS
 from trees.observe import Observe
 
 _RETRY_ARMS = ("left", "right")
@@ -43,6 +43,7 @@ class PlanFoldStep(py_trees.behaviour.Behaviour):
         self.label = f"fold step: {step.label}"
         self.bb = self.attach_blackboard_client(name=name)
         self.bb.register_key(OBS_KEYPOINTS_KEY, access=Access.READ)
+        self.bb.register_key(OBS_MASK_KEY, access=Access.READ)
         self.bb.register_key(ACTION_LOG_KEY, access=Access.READ)
         for key in (PARAMS_KEYS[step.skill], ATTEMPT_KEY, FAILURE_REASON_KEY):
             self.bb.register_key(key, access=Access.WRITE)
@@ -58,7 +59,7 @@ class PlanFoldStep(py_trees.behaviour.Behaviour):
 
     def update(self) -> Status:
         try:
-            params = self.step.plan(self.bb.get(OBS_KEYPOINTS_KEY))
+            params = self.step.plan(self.bb.get(OBS_KEYPOINTS_KEY), self.bb.get(OBS_MASK_KEY))
         except FabricFoldError as e:
             self.bb.set(FAILURE_REASON_KEY, str(e))
             self.feedback_message = str(e)

@@ -12,6 +12,7 @@ import numpy as np
 
 from kinematics.errors import PerceptionError
 from perception.keypoints.base import KeypointSet
+from perception.keypoints.heuristic import HeuristicKeypointDetector
 from skills.params import FoldParams, PickPlaceParams
 from trees.config import TowelFoldConfig, TshirtFoldConfig
 
@@ -93,13 +94,24 @@ def towel_half(keypoints: KeypointSet, config: TowelFoldConfig) -> FoldParams:
                       places_px=tuple(_px(a + f * (b - a)) for a, b in pairs))
 
 
+def towel_outline_corners(mask: np.ndarray) -> KeypointSet:
+    """The four corners of the cloth's outline (the largest quadrilateral in its convex hull), named
+    by the paper's corner rule. After a fold in half the towel's own corners lie stacked on two
+    corners of the folded rectangle and the other two are the ends of the fold line, which no
+    corner detector names (the keypoint UNet with the depth channel finds the stacked corners, as
+    it should: crumpled towel, seed 1000, its second fold picked two corners and placed them 5 px
+    away), so the next fold is planned on the rectangle the mask outlines."""
+    return HeuristicKeypointDetector().detect(None, mask, "towel")
+
+
 @dataclass(frozen=True)
 class FoldStep:
-    """One step of a fold sequence: a label, the skill that runs it and its planner."""
+    """One step of a fold sequence: a label, the skill that runs it and its planner, called with
+    the step's keypoints and the current fabric mask."""
 
     label: str
     skill: str  # "pick_place" or "fold"
-    plan: Callable[[KeypointSet], object]
+    plan: Callable[[KeypointSet, np.ndarray], object]
 
 
 def tshirt_steps(config: TshirtFoldConfig) -> tuple[FoldStep, ...]:
@@ -112,12 +124,20 @@ def tshirt_steps(config: TshirtFoldConfig) -> tuple[FoldStep, ...]:
     2.73 cm, 0.92)."""
     skill = config.sleeve_skill
     sleeve = tshirt_sleeve_fold if skill == "fold" else tshirt_sleeve
-    return (FoldStep("left sleeve", skill, lambda kp: sleeve(kp, "left", config)),
-            FoldStep("right sleeve", skill, lambda kp: sleeve(kp, "right", config)),
-            FoldStep("shoulders to waist", "fold", lambda kp: tshirt_shoulders_to_waist(kp, config)))
+    return (FoldStep("left sleeve", skill, lambda kp, mask: sleeve(kp, "left", config)),
+            FoldStep("right sleeve", skill, lambda kp, mask: sleeve(kp, "right", config)),
+            FoldStep("shoulders to waist", "fold", lambda kp, mask: tshirt_shoulders_to_waist(kp, config)))
 
 
 def towel_steps(config: TowelFoldConfig) -> tuple[FoldStep, ...]:
+    """The first fold from the corner keypoints; later ones, with ``later_folds_from="outline"``,
+    from the folded rectangle's outline (``towel_outline_corners``)."""
     names = ("in half", "in half again", "in half a third time")
-    return tuple(FoldStep(names[i] if i < len(names) else f"in half #{i + 1}", "fold",
-                          lambda kp: towel_half(kp, config)) for i in range(config.n_folds))
+
+    def plan(i: int):
+        if i and config.later_folds_from == "outline":
+            return lambda kp, mask: towel_half(towel_outline_corners(mask), config)
+        return lambda kp, mask: towel_half(kp, config)
+
+    return tuple(FoldStep(names[i] if i < len(names) else f"in half #{i + 1}", "fold", plan(i))
+                 for i in range(config.n_folds))

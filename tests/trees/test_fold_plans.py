@@ -75,3 +75,37 @@ def test_degenerate_towel_corners_refused():
     same = {f"corner{i}": (10.0, 10.0) for i in range(1, 5)}
     with pytest.raises(FoldPlanError, match="degenerate"):
         towel_half(keypoint_set("towel", same), TowelFoldConfig())
+
+
+def test_later_towel_folds_are_planned_on_the_folded_outline():
+    """After the first fold the towel's corners lie stacked on the folded rectangle's bottom edge;
+    the second fold must still carry one half of that rectangle onto the other, so it is planned on
+    the mask's outline, not on the stacked corner keypoints."""
+    from trees.fold_plans import towel_outline_corners, towel_steps
+
+    mask = np.zeros((240, 320), bool)
+    mask[100:161, 60:261] = True  # the towel folded top onto bottom: 200 x 60 px
+    stacked = keypoint_set("towel", {"corner1": (61.0, 158.0), "corner2": (258.0, 158.0),
+                                     "corner3": (259.0, 160.0), "corner4": (60.0, 160.0)})
+    outline = towel_outline_corners(mask)
+    assert [tuple(np.round(outline.uv(f"corner{i}"))) for i in range(1, 5)] == [(60, 100), (260, 100), (260, 160),
+                                                                                  (60, 160)]
+    second = towel_steps(TowelFoldConfig())[1].plan(stacked, mask)
+    picks, places = np.array(second.picks_px), np.array(second.places_px)
+    # across the arms again (each arm on its own end, moving along v): the fold line's two ends
+    # carried 95 % of the way onto the stacked corners
+    assert sorted(map(tuple, np.round(picks))) == [(60, 100), (260, 100)]
+    assert np.allclose(places[:, 1], 100 + 0.95 * 60, atol=1) and np.allclose(places[:, 0], picks[:, 0], atol=1)
+    # the detector's stacked corners alone give a fold that moves nothing
+    naive = towel_steps(TowelFoldConfig(later_folds_from="keypoints"))[1].plan(stacked, mask)
+    assert np.max(np.linalg.norm(np.array(naive.picks_px) - np.array(naive.places_px), axis=1)) < 5
+    # the first fold still comes from the keypoints
+    first = towel_steps(TowelFoldConfig())[0].plan(keypoint_set("towel", flat_towel_uv()), mask)
+    assert set(first.picks_px) <= set(flat_towel_uv().values())
+
+
+def test_later_folds_from_is_checked():
+    from kinematics.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="later_folds_from"):
+        TowelFoldConfig(later_folds_from="guess")

@@ -87,7 +87,7 @@ def test_pick_and_place_sleeves_remain_available():
     from trees.config import TshirtFoldConfig
     steps = tshirt_steps(TshirtFoldConfig(sleeve_skill="pick_place"))
     assert [s.skill for s in steps] == ["pick_place", "pick_place", "fold"]
-    assert isinstance(steps[0].plan(keypoint_set("tshirt", flat_tshirt_uv())), PickPlaceParams)
+    assert isinstance(steps[0].plan(keypoint_set("tshirt", flat_tshirt_uv()), None), PickPlaceParams)
     with pytest.raises(ConfigError, match="sleeve_skill"):
         TshirtFoldConfig(sleeve_skill="fling")
 
