@@ -1,13 +1,15 @@
 """Train the keypoint UNet on the rendered dataset and report held-out errors at 640 x 480.
 
-    python -m perception.train_keypoints [--data DIR] [--epochs 12] [--out perception/weights/keypoints_unet.pt]
+    python -m perception.train_keypoints [--data DIR] [--epochs 60] [--out perception/weights/keypoints_unet.pt]
 
 Loss (the recipe in ``cpu-nets-budget.md`` that converges on this CPU): per-keypoint spatial-softmax
 cross-entropy against a Gaussian target (sigma 2 crop pixels) for visible keypoints, plus binary
 cross-entropy on every keypoint's visibility logit; bf16 autocast for speed, evaluation in fp32.
-Augmentation keeps label semantics: crop jitter (zoom, shift), brightness/contrast/colour-channel
-jitter and, with ``flip_p``, a left-right mirror with the labels renamed to match (``keypoints.mirror``:
-a mirrored shirt is a real state of the same shirt). The mirror doubles the cloth shapes the net
+Input: the crop as RGB + mask + height above the table (``--no-height``: RGB + mask, the older
+weights' input). Augmentation keeps label semantics: crop jitter (zoom, shift),
+brightness/contrast/colour-channel jitter, a depth offset and noise on the height channel and,
+with ``flip_p``, a left-right mirror with the labels renamed to match (``keypoints.mirror``: a
+mirrored shirt is a real state of the same shirt). The mirror doubles the cloth shapes the net
 sees; the validation split is by state, and most held-out error is keypoints read on the wrong part
 of an unseen shape. Weights trained with it are scored, as the detector runs them, averaged with
 their answer on the mirrored crop.
