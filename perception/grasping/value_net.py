@@ -31,7 +31,7 @@ class ValueNetConfig:
     base_channels: int = 16
     unet_levels: int = 4
     fcn_blocks: int = 8
-    in_channels: int = 4  # RGB + fabric mask (the keypoint UNet's input layout)
+    in_channels: int = 4  # RGB + fabric mask (the keypoint UNet's older input; it now adds height)
     head_channels: int = 16
     primitives: tuple[str, ...] = PRIMITIVES
 
