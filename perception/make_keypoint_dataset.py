@@ -1,6 +1,6 @@
 """Render the keypoint dataset from the pybullet dry-run world.
 
-    python -m perception.make_keypoint_dataset [--out DIR] [--towel-states 10] [--tshirt-states 7]
+    python -m perception.make_keypoint_dataset [--out DIR] [--towel-states 8] [--tshirt-states 8]
 
 For every garment variant (10 towel sizes, 4 T-shirt shapes by default, as in the paper's dataset)
 and every cloth state: start from the flat garment, add random smooth in-plane compression and
@@ -206,7 +206,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"dataset directory (default {DEFAULT_OUT})")
     ap.add_argument("--towel-variants", type=int, default=10)
     ap.add_argument("--towel-states", type=int, default=8, help="kept states per towel size (x10 rotations)")
-    ap.add_argument("--tshirt-states", type=int, default=7, help="kept states per T-shirt shape (x36 rotations)")
+    # 8, not 7 (ninth session): the T-shirt's held-out error hung on how a run read one bunched
+    # state; one more state per shape (1952 images, still the issue's ~2000) took it to 1.4 px
+    ap.add_argument("--tshirt-states", type=int, default=8, help="kept states per T-shirt shape (x36 rotations)")
     ap.add_argument("--towel-step-deg", type=float, default=18.0)
     ap.add_argument("--tshirt-step-deg", type=float, default=10.0)
     ap.add_argument("--settle-s", type=float, default=0.7)

@@ -97,7 +97,8 @@ class KeypointUNet(nn.Module):
         feats = self._decode(bottleneck, skips)
         # The heads run in fp32 even under bf16 autocast: bf16 logits of magnitude ~20 are rounded
         # to 1/8, which coarsens the soft-argmax weights the sub-pixel decoding uses (held-out
-        # 4.19 px with bf16 heads, 4.07 with fp32 heads, 3.99 all fp32), and the heads cost ~nothing.
+        # 4.19 px with bf16 heads, 4.07 with fp32 heads, 3.99 all fp32 on the eighth session's weights),
+        # and the heads cost ~nothing.
         with torch.autocast(x.device.type, enabled=False):
             return self.heat(feats.float()), self.vis(bottleneck.float().mean(dim=(2, 3)))
 
