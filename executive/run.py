@@ -49,7 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--s2", type=float, default=defaults.unfold.policy.s2, help="Eq. 3 threshold S2 / unfold gate")
     p.add_argument("--paper-gate", action="store_true",
                    help="the paper's unfold loop exactly: gate = coverage > S2 and keypoints seen (no towel "
-                        "flat bar of 0.9), no stall-escape fling (both are our additions, on by default)")
+                        "flat bar of 0.9), no stall-escape fling, Eq. 4 drags whenever d_ss < d0 (no 10 %% "
+                        "tolerance) (all three are our additions, on by default)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<tree>-<UTC time>/)")
     p.add_argument("--gui", action="store_true", help="show the pybullet GUI")
     p.add_argument("--park", choices=("retract", "home"), default="retract",
@@ -95,7 +96,8 @@ def parse_options(argv: list[str] | None) -> RunOptions:
     unfold = replace(base.unfold, max_actions=a.max_actions,
                      policy=PrimitivePolicyConfig(s1=a.s1, s2=a.s2, mode=a.policy))
     if a.paper_gate:
-        unfold = replace(unfold, flat_gate=PAPER_GATE, stall_escape=replace(unfold.stall_escape, enabled=False))
+        unfold = replace(unfold, flat_gate=PAPER_GATE, stall_escape=replace(unfold.stall_escape, enabled=False),
+                         policy=replace(unfold.policy, drag_below_ratio=1.0))
     config = replace(base, seed=a.seed, unfold=unfold)
     out = a.out or Path("runs") / f"{a.tree}-{datetime.now(timezone.utc):%Y%m%d-%H%M%S}"
     from executive.weights import keypoint_weights_option

@@ -44,8 +44,15 @@ class PrimitivePolicyConfig:
     s1: float = 0.65
     s2: float = 0.8
     mode: str = "multi"
+    # Eq. 4 drags when d_ss < drag_below_ratio * d0; 1.0 is the paper's rule as written. Ours: a
+    # sleeve within 10 % of its flat length is not tucked: d_ss and d0 are both detector
+    # measurements (crumpled T-shirt seed 1000: 14 drags in a row, 10 of them at 0.94-0.99 d0 on
+    # a sleeve lying at full length, coverage 0.72 -> 0.73).
+    drag_below_ratio: float = 0.9
 
     def __post_init__(self):
+        if not (isinstance(self.drag_below_ratio, (int, float)) and 0 < self.drag_below_ratio <= 1):
+            raise ConfigError(f"drag_below_ratio must be in (0, 1], got {self.drag_below_ratio!r}")
         if self.mode not in POLICY_MODES:
             raise ConfigError(f"unknown policy {self.mode!r}; known: {', '.join(POLICY_MODES)}")
         _fraction("S1", self.s1)

@@ -10,6 +10,8 @@ Eq. 3, with C the coverage and a_d = fling, a_qs = quasi-static::
 Eq. 4: a_qs = pick & drag if K_ss and d_ss < d0, else pick & place. K_ss: both keypoints of a
 same-side pair are detected; d_ss their distance; d0 the same distance on the flat fabric.
 Distances are measured on the table plane (metres) so they do not depend on the camera height.
+Ours: "d_ss < d0" is read with a tolerance, d_ss < ``drag_below_ratio`` * d0 (0.9 by default,
+1.0 the paper's rule as written), because both distances are measured by the detector.
 
 Our addition (``StallEscapeConfig``, on by default for the towel): after ``window`` quasi-static
 actions in a row that together gained less than ``min_gain``, the next action is a fling (while
@@ -81,10 +83,12 @@ def same_side_measures(keypoints: KeypointSet, camera: PinholeCamera,
     return tuple(out)
 
 
-def quasi_static_primitive(measures: tuple[SameSideMeasure, ...]) -> tuple[str, SameSideMeasure | None]:
-    """Eq. 4. Returns the primitive and, for pick & drag, the side to drag (the one whose keypoints
-    are closest relative to d0, i.e. the most hidden or tucked sleeve)."""
-    shortened = [m for m in measures if m.distance_m < m.flat_distance_m]
+def quasi_static_primitive(measures: tuple[SameSideMeasure, ...],
+                           below_ratio: float = 1.0) -> tuple[str, SameSideMeasure | None]:
+    """Eq. 4 (shortened: d_ss < ``below_ratio`` * d0). Returns the primitive and, for pick & drag,
+    the side to drag (the one whose keypoints are closest relative to d0, i.e. the most hidden or
+    tucked sleeve)."""
+    shortened = [m for m in measures if m.ratio < below_ratio]
     if not shortened:
         return "pick_place", None
     return "pick_drag", min(shortened, key=lambda m: m.ratio)
@@ -126,7 +130,7 @@ def choose_primitive(coverage: float, keypoints: KeypointSet | None, camera: Pin
         if camera is None:
             raise PerceptionError("Eq. 4 needs the camera to measure keypoint distances on the table")
         measures = same_side_measures(keypoints, camera, pairs)
-    primitive, side = quasi_static_primitive(measures)
+    primitive, side = quasi_static_primitive(measures, config.drag_below_ratio)
     return PrimitiveChoice(primitive, float(coverage), p, None if side is None else side.side, measures)
 
 

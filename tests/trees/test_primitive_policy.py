@@ -83,6 +83,23 @@ def test_eq3_eq4_frequencies_sleeve_at_flat_length(c):
     assert f["pick_drag"] == 0
 
 
+def test_eq4_reads_d_ss_below_d0_with_a_tolerance_by_default():
+    # d_ss = 0.95 d0 on both sides: shortened by the paper's rule as written, not by ours (0.9 d0).
+    pairs = _pairs(FLAT_D_M / 0.95)
+    paper = PrimitivePolicyConfig(drag_below_ratio=1.0)
+    rng = np.random.default_rng(0)
+    assert choose_primitive(0.85, _shirt(), CAM, pairs, rng, paper).primitive == "pick_drag"
+    assert choose_primitive(0.85, _shirt(), CAM, pairs, rng, CFG).primitive == "pick_place"
+    assert quasi_static_primitive((SameSideMeasure("left", 0.89, 1.0),), 0.9)[0] == "pick_drag"
+    assert quasi_static_primitive((SameSideMeasure("left", 0.91, 1.0),), 0.9) == ("pick_place", None)
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.5, 1.2, float("nan")])
+def test_drag_below_ratio_is_validated(bad):
+    with pytest.raises(ConfigError):
+        PrimitivePolicyConfig(drag_below_ratio=bad)
+
+
 @pytest.mark.parametrize("c", [0.3, 0.7, 0.9])
 def test_eq4_needs_both_same_side_keypoints(c):
     # Sleeves hidden on both sides: K_ss false -> pick & place even though d0 is large.
