@@ -207,7 +207,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--towel-variants", type=int, default=10)
     ap.add_argument("--towel-states", type=int, default=8, help="kept states per towel size (x10 rotations)")
     # 8, not 7 (ninth session): the T-shirt's held-out error hung on how a run read one bunched
-    # state; one more state per shape (1952 images, still the issue's ~2000) took it to 1.4 px
+    # state; with one more state per shape (1952 images, still the issue's ~2000) the T-shirt error
+    # on the old split's states went 4.1 -> 3.0 px (perception/weights/README.md)
     ap.add_argument("--tshirt-states", type=int, default=8, help="kept states per T-shirt shape (x36 rotations)")
     ap.add_argument("--towel-step-deg", type=float, default=18.0)
     ap.add_argument("--tshirt-step-deg", type=float, default=10.0)
