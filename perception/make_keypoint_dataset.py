@@ -1,16 +1,21 @@
 """Render the keypoint dataset from the pybullet dry-run world.
 
     python -m perception.make_keypoint_dataset [--out DIR] [--towel-states 8] [--tshirt-states 8]
+        [--layered-towel-states 1] [--layered-tshirt-states 3]
 
 For every garment variant (10 towel sizes, 4 T-shirt shapes by default, as in the paper's dataset)
 and every cloth state: start from the flat garment, add random smooth in-plane compression and
 bumps (they settle into wrinkles) and, 60 % of the time, fold one corner or sleeve over (or tuck
-it under) along a random line; let the physics settle; keep the state only when its mesh coverage exceeds 0.65. Each
+it under) along a random line; then a few "layered" states per garment with two or three such
+folds in a row (what a fling leaves: sleeves laid back along the body, the hem turned up); let the
+physics settle; keep the state only when its mesh coverage exceeds 0.65. Each
 kept state is then turned about the vertical axis through 180 deg in 18 deg steps (towel) or 360 deg
 in 10 deg steps (T-shirt) and rendered from the overhead camera with a random cloth colour and
 light. Labels are the keypoint nodes projected into the image, occluded when the rendered depth
 says another layer is in front (``dataset.labels_from_points``). States are split 8:2 into
-train/validation, all rotations of one state on the same side.
+train/validation, all rotations of one state on the same side, each family on its own (groups
+``v<variant>_s<k>`` single-fold, ``v<variant>_l<k>`` layered), so adding layered states leaves the
+single-fold images and their split unchanged.
 
 The images are simulator renders (TinyRenderer), not real photographs; real images can be added
 to the COCO files later. The only code touching the simulator is ``render_states``.
@@ -69,9 +74,14 @@ def tshirt_variants() -> list[dict]:
     ]
 
 
-def _perturb(flat: np.ndarray, keypoint_xy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def _perturb(flat: np.ndarray, keypoint_nodes: np.ndarray, rng: np.random.Generator,
+             layered: bool = False) -> np.ndarray:
     """Random smooth compression + bumps and, 60 % of the time, one fold along a random line near a
-    random keypoint (corner / cuff), the folded part laid over or tucked under the rest."""
+    random keypoint (corner / cuff), the folded part laid over or tucked under the rest.
+
+    ``layered``: two or three such folds one after the other instead (always), each near where its
+    keypoint lies by then. This is the family of states a fling leaves behind (both sleeves laid
+    back along the body, the hem turned up over it), which the single-fold family lacks."""
     nodes = flat.copy()
     xy = nodes[:, :2]
     disp = np.zeros_like(xy)
@@ -85,29 +95,43 @@ def _perturb(flat: np.ndarray, keypoint_xy: np.ndarray, rng: np.random.Generator
         c = xy[rng.integers(len(xy))]
         r = rng.uniform(0.04, 0.12)
         nodes[:, 2] += rng.uniform(0.01, 0.05) * np.exp(-((xy - c) ** 2).sum(1) / (2 * r * r))
-    mode = rng.choice(["flat", "over", "under"], p=[0.4, 0.3, 0.3])
-    if mode != "flat":
-        kp = keypoint_xy[rng.integers(len(keypoint_xy))]
-        centre = xy.mean(axis=0)
-        towards = (centre - kp) / max(np.linalg.norm(centre - kp), 1e-9)
-        ang = rng.normal(0.0, 0.5)
-        n = np.array([math.cos(ang) * towards[0] - math.sin(ang) * towards[1],
-                      math.sin(ang) * towards[0] + math.cos(ang) * towards[1]])
-        point = kp + rng.uniform(0.06, 0.18) * towards
-        s = (xy - point) @ n  # s < 0: the keypoint's side, folded over
-        fold = s < 0
-        if 0 < fold.sum() < 0.35 * len(xy):
-            nodes[fold, :2] -= 2 * s[fold, None] * n
-            # "under" tucks the folded part beneath the rest (its keypoint becomes occluded)
-            nodes[fold if mode == "over" else ~fold, 2] += 0.012
+    if not layered:
+        mode = rng.choice(["flat", "over", "under"], p=[0.4, 0.3, 0.3])
+        if mode != "flat":
+            _fold(nodes, flat[keypoint_nodes[rng.integers(len(keypoint_nodes))], :2], rng, mode, 0.012)
+        return nodes
+    for layer in range(int(rng.integers(2, 4))):
+        kp = nodes[keypoint_nodes[rng.integers(len(keypoint_nodes))], :2].copy()
+        mode = rng.choice(["over", "under"], p=[0.6, 0.4])
+        # each fold laid over lands on the layers before it
+        _fold(nodes, kp, rng, mode, 0.012 * (layer + 1) if mode == "over" else 0.012)
     return nodes
 
 
+def _fold(nodes: np.ndarray, kp: np.ndarray, rng: np.random.Generator, mode: str, lift_m: float) -> None:
+    """Fold (in place) the part of the cloth beyond a random line 6-18 cm from ``kp`` towards the
+    centre, mirroring it across the line; skipped when that part is empty or over 35 % of the
+    nodes. "under" lifts the rest instead, so the folded part ends beneath it (occluded)."""
+    xy = nodes[:, :2]
+    centre = xy.mean(axis=0)
+    towards = (centre - kp) / max(np.linalg.norm(centre - kp), 1e-9)
+    ang = rng.normal(0.0, 0.5)
+    n = np.array([math.cos(ang) * towards[0] - math.sin(ang) * towards[1],
+                  math.sin(ang) * towards[0] + math.cos(ang) * towards[1]])
+    point = kp + rng.uniform(0.06, 0.18) * towards
+    s = (xy - point) @ n  # s < 0: the keypoint's side, folded over
+    fold = s < 0
+    if 0 < fold.sum() < 0.35 * len(xy):
+        nodes[fold, :2] -= 2 * s[fold, None] * n
+        nodes[fold if mode == "over" else ~fold, 2] += lift_m
+
+
 def render_states(variant: dict, n_states: int, angles_deg: np.ndarray, rng: np.random.Generator,
-                  settle_s: float = 0.7, stats: dict | None = None) -> Iterator[RenderedState]:
+                  settle_s: float = 0.7, stats: dict | None = None,
+                  layered: bool = False) -> Iterator[RenderedState]:
     """The simulator boundary: build the world for ``variant``, generate ``n_states`` kept states
-    and yield every rotation of each, rendered with random colour and light. ``stats`` counts
-    attempts, unstable drops and low-coverage rejections."""
+    (``_perturb``'s layered family when ``layered``) and yield every rotation of each, rendered with
+    random colour and light. ``stats`` counts attempts, unstable drops and low-coverage rejections."""
     stats = stats if stats is not None else {}
     import pybullet as p  # only here: perception's library code never depends on the simulator
 
@@ -135,7 +159,7 @@ def render_states(variant: dict, n_states: int, angles_deg: np.ndarray, rng: np.
         mesh = world.garment
         names = _contract_names(mesh)
         flat = world.flat_nodes_m()
-        kp_xy = np.array([flat[i, :2] for i in mesh.keypoints.values()])
+        kp_nodes = np.array(list(mesh.keypoints.values()))
         steps = int(round(settle_s * world.config.physics_rate_hz))
         kept = 0
         for _attempt in range(n_states * 4):
@@ -143,7 +167,7 @@ def render_states(variant: dict, n_states: int, angles_deg: np.ndarray, rng: np.
                 break
             stats["attempts"] = stats.get("attempts", 0) + 1
             try:
-                world.set_cloth_state(_perturb(flat, kp_xy, rng))
+                world.set_cloth_state(_perturb(flat, kp_nodes, rng, layered))
                 world.step_physics(steps)
             except ClothUnstable:
                 stats["unstable"] = stats.get("unstable", 0) + 1
@@ -210,6 +234,12 @@ def main(argv: list[str] | None = None) -> int:
     # state; with one more state per shape (1952 images, still the issue's ~2000) the T-shirt error
     # on the old split's states went 4.1 -> 3.0 px (perception/weights/README.md)
     ap.add_argument("--tshirt-states", type=int, default=8, help="kept states per T-shirt shape (x36 rotations)")
+    # tenth session: the UNet read shoulders and waist corners with low confidence on the layered
+    # shirts flings leave behind (no such state was in the dataset)
+    ap.add_argument("--layered-tshirt-states", type=int, default=3,
+                    help="extra T-shirt states per shape with 2-3 folds over/under (x36 rotations)")
+    ap.add_argument("--layered-towel-states", type=int, default=1,
+                    help="extra towel states per size with 2-3 folds over/under (x10 rotations)")
     ap.add_argument("--towel-step-deg", type=float, default=18.0)
     ap.add_argument("--tshirt-step-deg", type=float, default=10.0)
     ap.add_argument("--settle-s", type=float, default=0.7)
@@ -217,9 +247,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
 
-    jobs = [(v, args.towel_states, np.arange(0.0, 180.0, args.towel_step_deg)) for v in towel_variants(args.towel_variants)]
-    jobs += [(v, args.tshirt_states, np.arange(0.0, 360.0, args.tshirt_step_deg)) for v in tshirt_variants()]
-    total = sum(n * len(a) for _, n, a in jobs)
+    for name in ("towel_variants", "towel_states", "tshirt_states", "layered_tshirt_states", "layered_towel_states"):
+        if getattr(args, name) < 0:
+            ap.error(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
+    towel_angles = np.arange(0.0, 180.0, args.towel_step_deg)
+    tshirt_angles = np.arange(0.0, 360.0, args.tshirt_step_deg)
+    # (variant, states, angles, layered); the layered family comes last and draws after the others,
+    # so the single-fold images and their split are the same with or without it
+    jobs = [(v, args.towel_states, towel_angles, False) for v in towel_variants(args.towel_variants)]
+    jobs += [(v, args.tshirt_states, tshirt_angles, False) for v in tshirt_variants()]
+    n_variants = len(jobs)
+    jobs += [(v, args.layered_towel_states, towel_angles, True) for v in towel_variants(args.towel_variants)]
+    jobs += [(v, args.layered_tshirt_states, tshirt_angles, True) for v in tshirt_variants()]
+    jobs = [j for j in jobs if j[1] > 0]
+    total = sum(n * len(a) for _, n, a, _ in jobs)
     args.out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(args.seed)
     samples: list[KeypointSample] = []
@@ -227,23 +268,30 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     stats: dict = {}
     try:
-        for vi, (variant, n_states, angles) in enumerate(jobs):
-            for j, rs in enumerate(render_states(variant, n_states, angles, rng, args.settle_s, stats)):
+        for vi, (variant, n_states, angles, layered) in enumerate(jobs):
+            family = "l" if layered else "s"
+            v = vi - n_variants if layered else vi  # a layered state's group names its variant
+            for j, rs in enumerate(render_states(variant, n_states, angles, rng, args.settle_s, stats, layered)):
                 image_id = len(samples)
                 rgb_file, depth_file = save_frame(args.out, image_id, rs.frame)
                 labels = labels_from_points(rs.frame.camera, rs.frame.depth_m, rs.keypoints_m, variant["kind"])
                 samples.append(KeypointSample(image_id, variant["kind"], rgb_file, depth_file, rs.frame.camera,
-                                              labels, group=f"v{vi}_s{j // len(angles)}"))
+                                              labels, group=f"v{v}_{family}{j // len(angles)}"))
                 bar.update(1)
     except FabricFoldError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
     finally:
         bar.close()
-    train, val = split_by_group(samples, args.val_fraction, np.random.default_rng(args.seed))
+    layered = [s for s in samples if s.group.split("_")[1].startswith("l")]
+    single = [s for s in samples if not s.group.split("_")[1].startswith("l")]
+    train, val = split_by_group(single, args.val_fraction, np.random.default_rng(args.seed))
+    if layered:
+        train_l, val_l = split_by_group(layered, args.val_fraction, np.random.default_rng(args.seed + 1))
+        train, val = train + train_l, val + val_l
     info = {"generator": "python -m perception.make_keypoint_dataset " + " ".join(argv or sys.argv[1:]),
             "n_images": len(samples), "seconds": round(time.perf_counter() - t0, 1),
-            "variants": [v for v, _, _ in jobs], "min_mesh_coverage": MIN_COVERAGE, "state_stats": stats}
+            "variants": [v for v, _, _, _ in jobs], "min_mesh_coverage": MIN_COVERAGE, "state_stats": stats}
     write_coco(args.out / "train.json", train, info)
     write_coco(args.out / "val.json", val, info)
     n_vis = sum(lab.visibility == 2 for s in samples for lab in s.labels)
