@@ -252,15 +252,15 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
     towel_angles = np.arange(0.0, 180.0, args.towel_step_deg)
     tshirt_angles = np.arange(0.0, 360.0, args.tshirt_step_deg)
-    # (variant, states, angles, layered); the layered family comes last and draws after the others,
-    # so the single-fold images and their split are the same with or without it
-    jobs = [(v, args.towel_states, towel_angles, False) for v in towel_variants(args.towel_variants)]
-    jobs += [(v, args.tshirt_states, tshirt_angles, False) for v in tshirt_variants()]
-    n_variants = len(jobs)
-    jobs += [(v, args.layered_towel_states, towel_angles, True) for v in towel_variants(args.towel_variants)]
-    jobs += [(v, args.layered_tshirt_states, tshirt_angles, True) for v in tshirt_variants()]
-    jobs = [j for j in jobs if j[1] > 0]
-    total = sum(n * len(a) for _, n, a, _ in jobs)
+    # (variant index, variant, states, angles, layered); the layered family comes last and draws
+    # after the others, so the single-fold images and their split are the same with or without it
+    variants = [(v, towel_angles, args.towel_states, args.layered_towel_states)
+                for v in towel_variants(args.towel_variants)]
+    variants += [(v, tshirt_angles, args.tshirt_states, args.layered_tshirt_states) for v in tshirt_variants()]
+    jobs = [(vi, v, n, a, False) for vi, (v, a, n, _) in enumerate(variants)]
+    jobs += [(vi, v, n, a, True) for vi, (v, a, _, n) in enumerate(variants)]
+    jobs = [j for j in jobs if j[2] > 0]
+    total = sum(n * len(a) for _, _, n, a, _ in jobs)
     args.out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(args.seed)
     samples: list[KeypointSample] = []
@@ -268,15 +268,14 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     stats: dict = {}
     try:
-        for vi, (variant, n_states, angles, layered) in enumerate(jobs):
+        for vi, variant, n_states, angles, layered in jobs:
             family = "l" if layered else "s"
-            v = vi - n_variants if layered else vi  # a layered state's group names its variant
             for j, rs in enumerate(render_states(variant, n_states, angles, rng, args.settle_s, stats, layered)):
                 image_id = len(samples)
                 rgb_file, depth_file = save_frame(args.out, image_id, rs.frame)
                 labels = labels_from_points(rs.frame.camera, rs.frame.depth_m, rs.keypoints_m, variant["kind"])
                 samples.append(KeypointSample(image_id, variant["kind"], rgb_file, depth_file, rs.frame.camera,
-                                              labels, group=f"v{v}_{family}{j // len(angles)}"))
+                                              labels, group=f"v{vi}_{family}{j // len(angles)}"))
                 bar.update(1)
     except FabricFoldError as e:
         print(f"error: {e}", file=sys.stderr)
@@ -291,7 +290,7 @@ def main(argv: list[str] | None = None) -> int:
         train, val = train + train_l, val + val_l
     info = {"generator": "python -m perception.make_keypoint_dataset " + " ".join(argv or sys.argv[1:]),
             "n_images": len(samples), "seconds": round(time.perf_counter() - t0, 1),
-            "variants": [v for v, _, _, _ in jobs], "min_mesh_coverage": MIN_COVERAGE, "state_stats": stats}
+            "variants": [v for v, _, _, _ in variants], "min_mesh_coverage": MIN_COVERAGE, "state_stats": stats}
     write_coco(args.out / "train.json", train, info)
     write_coco(args.out / "val.json", val, info)
     n_vis = sum(lab.visibility == 2 for s in samples for lab in s.labels)
