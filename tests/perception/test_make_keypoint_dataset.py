@@ -41,8 +41,8 @@ def test_perturbation_keeps_the_mesh_and_sometimes_folds():
     assert 2 <= folded <= 11
 
 
-def _folded_layers(nodes, flat):
-    """How many distinct fold lifts a state shows: nodes moved > 5 cm, by their height step."""
+def _folded_fraction(nodes, flat):
+    """The fraction of nodes a fold carried (moved > 5 cm in the plane; wrinkles move them less)."""
     moved = np.linalg.norm(nodes[:, :2] - flat[:, :2], axis=1) > 0.05
     return moved.mean()
 
@@ -51,8 +51,8 @@ def test_layered_states_fold_more_of_the_shirt_than_single_folds():
     mesh = make_mesh(TShirtSpec())
     flat = mesh.vertices_m + [0, 0, 0.002]
     kp = np.array(list(mesh.keypoints.values()))
-    single = [_folded_layers(_perturb(flat, kp, np.random.default_rng(s)), flat) for s in range(20)]
-    layered = [_folded_layers(_perturb(flat, kp, np.random.default_rng(s), layered=True), flat) for s in range(20)]
+    single = [_folded_fraction(_perturb(flat, kp, np.random.default_rng(s)), flat) for s in range(20)]
+    layered = [_folded_fraction(_perturb(flat, kp, np.random.default_rng(s), layered=True), flat) for s in range(20)]
     # a single-fold state is flat 40 % of the time; a layered one always has a fold, mostly two or more
     assert sum(f > 0 for f in layered) >= 18
     assert np.mean(layered) > 1.5 * np.mean(single)
