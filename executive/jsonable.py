@@ -1,13 +1,16 @@
-"""Turns blackboard values (dataclasses, numpy arrays, frames) into small JSON-able summaries.
+"""Turns blackboard values (dataclasses, numpy arrays, frames) into small JSON-able summaries,
+and configurations into complete JSON-able dicts.
 
-Images and masks are summarised (shape, count) rather than dumped: a trace line per tick must stay
-a few hundred bytes.
+``to_jsonable`` summarises images and masks (shape, count) rather than dumping them: a trace line
+per tick must stay a few hundred bytes. ``to_plain`` keeps everything (no depth limit, no
+truncation): a record's configuration must name every field that ran.
 """
 from __future__ import annotations
 
 import dataclasses
 import enum
 import math
+from pathlib import PurePath
 
 import numpy as np
 
@@ -44,3 +47,27 @@ def to_jsonable(value, depth: int = 0):
     if isinstance(value, (list, tuple)):
         return [to_jsonable(v, depth + 1) for v in value]
     return repr(value)[:200]
+
+
+def to_plain(value):
+    """A configuration as JSON-able values, every field kept: dataclasses become dicts of all their
+    fields (nested ones too), tuples lists, mapping keys strings, enums their names, paths strings;
+    a non-finite float becomes its repr (JSON has no NaN). Anything else is refused (TypeError)
+    rather than written as a repr that could not be read back."""
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else repr(value)
+    if isinstance(value, (np.bool_, np.integer, np.floating)):
+        return to_plain(value.item())
+    if isinstance(value, enum.Enum):
+        return value.name
+    if isinstance(value, PurePath):
+        return value.as_posix()
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: to_plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, dict):
+        return {str(k): to_plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [to_plain(v) for v in (value.tolist() if isinstance(value, np.ndarray) else value)]
+    raise TypeError(f"no plain JSON form for {type(value).__name__}: {value!r:.80}")

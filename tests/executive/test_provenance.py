@@ -1,0 +1,158 @@
+import dataclasses
+import hashlib
+import json
+import os
+import subprocess
+from dataclasses import replace
+
+import pytest
+
+from executive import provenance
+from executive.jsonable import to_plain
+from executive.provenance import (PACKAGES, common_config, describe, git_state, portable_argv, portable_path,
+                                  sha256_file, weights_record)
+from trees.config import TreeConfig
+from trees.gate import PAPER_GATE
+
+
+def assert_every_field(obj, plain, where="config", values=True):
+    """Fails when ``plain`` (a ``to_plain`` dict read back from JSON) lacks a field of the dataclass
+    ``obj``, at any depth (dataclasses inside dicts and tuples too); with ``values`` the leaves must
+    also equal ``obj``'s."""
+    if dataclasses.is_dataclass(obj):
+        assert isinstance(plain, dict), f"{where}: {plain!r} is not a dict"
+        names = [f.name for f in dataclasses.fields(obj)]
+        assert sorted(plain) == sorted(names), f"{where}: fields {sorted(plain)} != {sorted(names)}"
+        for n in names:
+            assert_every_field(getattr(obj, n), plain[n], f"{where}.{n}", values)
+    elif isinstance(obj, dict):
+        assert isinstance(plain, dict) and sorted(plain) == sorted(map(str, obj)), where
+        for k, v in obj.items():
+            assert_every_field(v, plain[str(k)], f"{where}[{k!r}]", values)
+    elif isinstance(obj, (list, tuple)):
+        assert isinstance(plain, list) and len(plain) == len(obj), where
+        for i, (a, b) in enumerate(zip(obj, plain)):
+            assert_every_field(a, b, f"{where}[{i}]", values)
+    elif values:  # without values, leaves are not compared (None: differed between trials)
+        assert plain == obj, f"{where}: {plain!r} != {obj!r}"
+
+
+def _paper_config():
+    base = TreeConfig(seed=2004)
+    unfold = replace(base.unfold, flat_gate=PAPER_GATE,
+                     stall_escape=replace(base.unfold.stall_escape, enabled=False),
+                     policy=replace(base.unfold.policy, drag_below_ratio=1.0, mode="pp+pd"))
+    return replace(base, unfold=unfold)
+
+
+@pytest.mark.parametrize("config", [TreeConfig(), _paper_config()], ids=["default", "paper-gate"])
+def test_every_tree_config_field_survives_json(config):
+    back = json.loads(json.dumps(to_plain(config), allow_nan=False))
+    assert_every_field(config, back)
+
+
+def test_the_field_check_fails_on_a_dropped_field():
+    plain = to_plain(TreeConfig())
+    del plain["unfold"]["stall_escape"]["below_s2_only"]
+    with pytest.raises(AssertionError, match="stall_escape"):
+        assert_every_field(TreeConfig(), plain)
+
+
+def test_to_plain_refuses_what_it_cannot_write():
+    with pytest.raises(TypeError):
+        to_plain(object())
+
+
+def _git(repo, *args):
+    subprocess.run(["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@example.org", *args],
+                   check=True, capture_output=True)
+
+
+@pytest.fixture
+def repo(tmp_path, monkeypatch):
+    monkeypatch.setenv("GIT_CEILING_DIRECTORIES", str(tmp_path))
+    r = tmp_path / "repo"
+    r.mkdir()
+    _git(r, "init", "-q")
+    (r / "code.py").write_text("x = 1\n")
+    _git(r, "add", "code.py")
+    _git(r, "commit", "-q", "-m", "first")
+    return r
+
+
+def test_git_state_clean_then_dirty(repo):
+    head = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True,
+                          check=True).stdout.strip()
+    assert git_state(repo) == {"commit": head, "dirty": False}
+    (repo / "notes.txt").write_text("untracked files do not make a tree dirty\n")
+    assert git_state(repo)["dirty"] is False
+    (repo / "code.py").write_text("x = 2\n")
+    assert git_state(repo) == {"commit": head, "dirty": True}
+
+
+def test_git_state_outside_a_checkout_or_without_git(tmp_path, monkeypatch, repo):
+    monkeypatch.setenv("GIT_CEILING_DIRECTORIES", str(tmp_path))
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    assert git_state(plain) == {"commit": None, "dirty": None}
+
+    def no_git(*a, **k):
+        raise FileNotFoundError("git")
+
+    monkeypatch.setattr(provenance.subprocess, "run", no_git)
+    assert git_state(repo) == {"commit": None, "dirty": None}
+
+
+def test_sha256_of_a_known_file_and_its_cache(tmp_path):
+    f = tmp_path / "w.pt"
+    f.write_bytes(b"abc")
+    abc = "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+    cache = {}
+    assert sha256_file(f, cache) == abc
+    st = f.stat()
+    f.write_bytes(b"abd")  # same size; with the old mtime back the cached digest is returned
+    os.utime(f, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert sha256_file(f, cache) == abc
+    os.utime(f, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    assert sha256_file(f, cache) == hashlib.sha256(b"abd").hexdigest()
+    assert sha256_file(f) == hashlib.sha256(b"abd").hexdigest()
+
+
+def test_paths_in_records_are_relative_or_bare_names(tmp_path, repo):
+    w = repo / "weights" / "unet.pt"
+    w.parent.mkdir()
+    w.write_bytes(b"abc")
+    outside = tmp_path / "elsewhere.pt"
+    outside.write_bytes(b"abc")
+    assert portable_path(w, repo) == "weights/unet.pt"
+    assert portable_path(outside, repo) == "elsewhere.pt"
+    assert portable_argv(["--keypoint-weights", str(w), f"--out={repo / 'runs'}", "--seed", "3"], repo) == [
+        "--keypoint-weights", "weights/unet.pt", "--out=runs", "--seed", "3"]
+    rec = weights_record({"keypoint_unet": w, "grasp_value": None, "missing": repo / "nope.pt"}, repo)
+    assert set(rec) == {"keypoint_unet", "missing"}
+    assert rec["keypoint_unet"] == {"path": "weights/unet.pt", "sha256": hashlib.sha256(b"abc").hexdigest(),
+                                    "bytes": 3}
+    assert rec["missing"]["sha256"] is None and "error" in rec["missing"]
+
+
+def test_describe_names_code_seeds_split_weights_and_packages(repo):
+    block = describe(TreeConfig(seed=9003), ["--seed", "9003"], "executive.run", [9003], {}, repo)
+    assert block["commit"] and block["dirty"] is False
+    assert block["seeds"] == [9003] and block["seed_split"] == "evaluation"
+    assert block["command"] == "python -m executive.run --seed 9003"
+    assert set(block["packages"]) == set(PACKAGES) and block["packages"]["numpy"]
+    assert_every_field(TreeConfig(seed=9003), json.loads(json.dumps(block))["config"])
+    assert describe(TreeConfig(), [], "x", [2000, 9000], {}, repo)["seed_split"] == "mixed"
+
+
+def test_common_config_blanks_what_differs_and_keeps_every_field():
+    # Two trials of an evaluation: other seed, other policy mode, the rest shared.
+    a = TreeConfig(seed=2000)
+    b = replace(a, seed=2001, unfold=replace(a.unfold, policy=replace(a.unfold.policy, mode="fling")))
+    merged = common_config([a, b])
+    assert merged["seed"] is None and merged["unfold"]["policy"]["mode"] is None
+    assert merged["unfold"]["max_actions"] == 20 and merged["unfold"]["policy"]["s1"] == 0.65
+    assert_every_field(a, merged, values=False)
+    assert common_config([a, a]) == to_plain(a)
+    # A mapping that differs is blanked as a whole (the paper's gate has no towel bar).
+    assert common_config([a, _paper_config()])["unfold"]["flat_gate"]["min_coverage"] is None
