@@ -11,6 +11,7 @@ import py_trees
 from executive.exit_codes import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK
 from executive.loop import LoopConfig, run_loop
 from executive.progress import ProgressReporter
+from executive.provenance import describe
 from executive.report import plot_coverage, write_summary, write_tree_dumps
 from executive.trace import TraceRecorder
 from kinematics.errors import FabricFoldError
@@ -116,9 +117,12 @@ def _run(options, perception, services, cell, setup_wall_s) -> int:
         "wall_time_s": result.wall_time_s, "setup_wall_time_s": setup_wall_s,
         "backend_time_s": result.backend_time_s, "ticks": result.ticks,
         "initial_state": cell.initial_state, "calibration": asdict(cell.calibration),
+        # The headline options; provenance.config has every TreeConfig field as it ran.
         "config": {"policy": config.unfold.policy.mode, "s1": config.unfold.policy.s1,
                    "s2": config.unfold.policy.s2,
                    "max_actions": config.unfold.max_actions, "seed": config.seed, "park": options.park},
+        "provenance": describe(config, options.argv, "executive.run", [options.seed],
+                               {"keypoint_unet": options.keypoint_weights, "grasp_value": options.grasp_weights}),
         "perception": {"detector": getattr(perception.detector, "name", type(perception.detector).__name__),
                        "grasp_policy": getattr(perception.grasp_policy, "name",
                                                type(perception.grasp_policy).__name__)},

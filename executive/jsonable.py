@@ -17,7 +17,14 @@ import numpy as np
 from kinematics.camera import RGBDFrame
 
 
+class Verbatim(dict):
+    """A dict that is JSON-able in full already (built with ``to_plain``): ``to_jsonable`` keeps it
+    as it is, past its depth limit (a record's provenance nests a configuration deeper than that)."""
+
+
 def to_jsonable(value, depth: int = 0):
+    if isinstance(value, Verbatim):
+        return dict(value)
     if depth > 6:
         return repr(value)[:200]
     if value is None or isinstance(value, (bool, int, str)):

@@ -17,7 +17,7 @@ import subprocess
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
-from executive.jsonable import to_plain
+from executive.jsonable import Verbatim, to_plain
 from executive.seeds import split_of_all
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -60,17 +60,11 @@ def portable_path(path: Path | str, repo: Path = REPO_ROOT) -> str:
 
 
 def portable_argv(argv: Sequence[str], repo: Path = REPO_ROOT) -> list[str]:
-    """The command line with each absolute path inside ``repo`` made relative to it (``--opt=PATH``
-    too); other arguments as given."""
+    """The command line with each absolute path (``--opt=PATH`` too) made ``portable_path``:
+    relative to ``repo`` inside it, else its bare file name; other arguments as given."""
     def one(arg: str) -> str:
         opt, eq, value = arg.partition("=") if arg.startswith("--") else ("", "", arg)
-        if os.path.isabs(value):
-            p = Path(value)
-            try:
-                value = p.resolve().relative_to(Path(repo).resolve()).as_posix()
-            except ValueError:
-                pass
-        return f"{opt}{eq}{value}"
+        return f"{opt}{eq}{portable_path(value, repo) if os.path.isabs(value) else value}"
 
     return [one(str(a)) for a in argv]
 
@@ -127,10 +121,11 @@ def package_versions(packages: Mapping[str, tuple[str, ...]] = PACKAGES) -> dict
 def describe(config, argv: Sequence[str], program: str, seeds: Iterable[int],
              weights: Mapping[str, Path | None], repo: Path = REPO_ROOT, cache: dict | None = None) -> dict:
     """The provenance block of one record. ``config`` is a ``TreeConfig`` (or its ``to_plain`` dict,
-    e.g. ``common_config``'s); ``program`` the module run (``executive.run``)."""
+    e.g. ``common_config``'s); ``program`` the module run (``executive.run``). The block is a
+    ``Verbatim`` dict, so ``executive.report.write_summary`` writes it whole."""
     seeds = [int(s) for s in seeds]
     args = portable_argv(argv, repo)
-    return {
+    return Verbatim({
         **git_state(repo),
         "command": " ".join(["python", "-m", program, *args]),
         "argv": args,
@@ -140,7 +135,7 @@ def describe(config, argv: Sequence[str], program: str, seeds: Iterable[int],
         "config": config if isinstance(config, dict) else to_plain(config),
         "packages": package_versions(),
         "python": platform.python_version(),
-    }
+    })
 
 
 def common_config(configs: Iterable) -> dict:

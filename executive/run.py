@@ -78,10 +78,12 @@ class RunOptions:
     keypoint_weights: Path | None = None
     grasp_weights: Path | None = None
     park: str = "retract"
+    argv: tuple[str, ...] = ()  # the command line, for the summary's provenance
 
 
 def parse_options(argv: list[str] | None) -> RunOptions:
     """Validated options; raises UsageError / UnknownTree / ConfigError with a one-line message."""
+    argv = tuple(sys.argv[1:] if argv is None else argv)
     a = build_parser().parse_args(argv)
     if a.tree not in known_trees():
         raise UnknownTree(a.tree)
@@ -104,7 +106,7 @@ def parse_options(argv: list[str] | None) -> RunOptions:
 
     keypoint_weights = keypoint_weights_option(a.keypoint_weights, a.heuristic_keypoints)
     return RunOptions(a.tree, fabric, a.init, a.seed, out, a.gui, a.dump_only, config, keypoint_weights,
-                      a.grasp_weights, a.park)
+                      a.grasp_weights, a.park, argv)
 
 
 @dataclass(frozen=True)

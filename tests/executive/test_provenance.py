@@ -126,8 +126,9 @@ def test_paths_in_records_are_relative_or_bare_names(tmp_path, repo):
     outside.write_bytes(b"abc")
     assert portable_path(w, repo) == "weights/unet.pt"
     assert portable_path(outside, repo) == "elsewhere.pt"
-    assert portable_argv(["--keypoint-weights", str(w), f"--out={repo / 'runs'}", "--seed", "3"], repo) == [
-        "--keypoint-weights", "weights/unet.pt", "--out=runs", "--seed", "3"]
+    assert portable_argv(["--keypoint-weights", str(w), f"--out={repo / 'runs'}", "--seed", "3", str(outside),
+                          "--out", "rel/x"], repo) == [
+        "--keypoint-weights", "weights/unet.pt", "--out=runs", "--seed", "3", "elsewhere.pt", "--out", "rel/x"]
     rec = weights_record({"keypoint_unet": w, "grasp_value": None, "missing": repo / "nope.pt"}, repo)
     assert set(rec) == {"keypoint_unet", "missing"}
     assert rec["keypoint_unet"] == {"path": "weights/unet.pt", "sha256": hashlib.sha256(b"abc").hexdigest(),
@@ -156,3 +157,29 @@ def test_common_config_blanks_what_differs_and_keeps_every_field():
     assert common_config([a, a]) == to_plain(a)
     # A mapping that differs is blanked as a whole (the paper's gate has no towel bar).
     assert common_config([a, _paper_config()])["unfold"]["flat_gate"]["min_coverage"] is None
+
+
+def test_run_summary_carries_the_provenance(tmp_path):
+    from fake_services import FakeWorld, fake_services
+
+    from executive.run import main, parse_options
+
+    weights = tmp_path / "unet.pt"
+    weights.write_bytes(b"fake weights")
+    world = FakeWorld(coverage=0.9, uv={})  # gate closed: the loop acts until the budget
+    argv = ["--tree", "unfold", "--seed", "2003", "--max-actions", "2", "--paper-gate",
+            "--keypoint-weights", str(weights), "--out", str(tmp_path / "run")]
+    assert main(argv, services=fake_services(world)) == 1
+    text = (tmp_path / "run" / "summary.json").read_text()
+    block = json.loads(text)["provenance"]
+    assert set(block) >= {"commit", "dirty", "command", "argv", "seeds", "seed_split", "weights", "config",
+                          "packages"}
+    assert block["seeds"] == [2003] and block["seed_split"] == "development"
+    assert block["argv"][:4] == ["--tree", "unfold", "--seed", "2003"]
+    assert block["weights"] == {"keypoint_unet": {"path": "unet.pt", "bytes": 12,
+                                                  "sha256": hashlib.sha256(b"fake weights").hexdigest()}}
+    config = parse_options(argv).config
+    assert config.unfold.flat_gate == PAPER_GATE
+    assert_every_field(config, block["config"])
+    assert str(tmp_path) not in json.dumps(block)  # no machine paths
+    assert block["argv"][-4:] == ["--keypoint-weights", "unet.pt", "--out", "run"]
