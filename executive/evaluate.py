@@ -5,6 +5,12 @@ folder ``OUT/trials/<policy>/seed-<n>/``; a trial whose ``summary.json`` exists 
 interrupted evaluation resumes where it stopped. Trials run in ``--workers`` processes. At the end
 ``results.json``, ``results.md`` (the paper's table layout) and ``coverage_per_action.png`` are
 written from all the trials' summaries.
+
+Seeds come from ``executive.seeds``: by default (or with ``--split development``) ``--trials``
+development seeds from the first, to tune; with ``--split evaluation`` all evaluation seeds, to
+report. ``results.json``'s
+``meta`` names the seeds' split, the commit and weights that ran, and every configuration field
+(``meta.provenance``, the same block as a run's ``summary.json``).
 """
 from __future__ import annotations
 
@@ -20,6 +26,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from executive.provenance import common_config, describe, portable_path
+from executive.seeds import DEVELOPMENT, DEVELOPMENT_SEEDS, EVALUATION, EVALUATION_SEEDS, development_seeds
 from executive.weights import keypoint_weights_option
 from kinematics.errors import ConfigError
 from trees.config import PrimitivePolicyConfig
@@ -177,8 +185,34 @@ def markdown_table(stats: dict, meta: dict, after_n: int) -> str:
         for policy, s in stats.items():
             lines.append(f"| {POLICY_LABELS[policy]} | {s['acted_trials']} | {s['acted_coverage_initial_mean']:.3f} | "
                          f"{s[f'acted_coverage_after_{after_n}_mean']:.3f} ± {s[f'acted_coverage_after_{after_n}_std']:.3f} |")
-    lines += ["", f"Command: `{meta['command']}`", ""]
+    lines += ["", f"Command: `{meta['command']}`", "", provenance_line(meta), ""]
     return "\n".join(lines)
+
+
+def _seed_ranges(seeds: list[int]) -> str:
+    """``[9000, ..., 9024]`` -> ``"9000-9024"``; runs of consecutive seeds joined by commas."""
+    parts, ordered = [], sorted(seeds)
+    start = prev = None
+    for s in ordered + [None]:
+        if start is not None and s == prev + 1:
+            prev = s
+            continue
+        if start is not None:
+            parts.append(str(start) if start == prev else f"{start}-{prev}")
+        start = prev = s
+    return ", ".join(parts) or "none"
+
+
+def provenance_line(meta: dict) -> str:
+    """One line: the commit (and whether it had uncommitted changes), the seeds and their split."""
+    commit = meta.get("commit")
+    code = "commit unknown (not a git checkout)" if commit is None else f"commit `{commit[:12]}`" + (
+        " with uncommitted changes" if meta.get("dirty") else "")
+    others = [c for c in meta.get("trial_commits", []) if c != commit]
+    if others:
+        code += " (some trials ran at " + ", ".join(f"`{c[:12]}`" for c in others) + ")"
+    seeds = meta.get("seeds") or []
+    return f"Code: {code}; seeds {_seed_ranges(seeds)}: {meta.get('seed_split', 'unassigned')} split."
 
 
 _COLOURS = [(200, 90, 0), (0, 140, 0), (0, 0, 200), (150, 0, 150), (0, 150, 200)]
@@ -221,9 +255,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated primitive sets: " + ", ".join(POLICIES) + " (one table row each)")
     p.add_argument("--task", choices=("unfold", "fold"), default="fold",
                    help="unfold only (the coverage tables) or unfold + fold (fold success)")
-    p.add_argument("--trials", type=int, default=25)
+    p.add_argument("--trials", type=int, default=None, help="trials per policy (default 25)")
     p.add_argument("--workers", type=int, default=1, help="parallel worker processes (one per core)")
-    p.add_argument("--seed-base", type=int, default=1000, help="trial i uses seed seed_base + i")
+    p.add_argument("--split", choices=(DEVELOPMENT, EVALUATION), default=None,
+                   help=f"{DEVELOPMENT}: --trials seeds from --seed-base, inside "
+                        f"{DEVELOPMENT_SEEDS.start}-{DEVELOPMENT_SEEDS.stop - 1} (tuning); {EVALUATION}: all "
+                        f"{len(EVALUATION_SEEDS)} seeds {EVALUATION_SEEDS.start}-{EVALUATION_SEEDS.stop - 1} "
+                        "(reported results)")
+    p.add_argument("--seed-base", type=int, default=None,
+                   help=f"trial i uses seed seed_base + i (default {DEVELOPMENT_SEEDS.start}, the first "
+                        "development seed)")
     p.add_argument("--seeds", default=None,
                    help="comma-separated seeds to run instead of --seed-base/--trials (e.g. the seeds whose "
                         "initial state meets a table's coverage condition)")
@@ -247,14 +288,33 @@ def _validate(a) -> list[str]:
         raise ConfigError("--init tucked_sleeve needs --fabric tshirt")
     PrimitivePolicyConfig(s1=a.s1)  # every trial would exit 2 on an S1 the policy rejects (e.g. S1 >= S2)
     for name in ("trials", "workers", "max_actions", "after"):
-        if getattr(a, name) < 1:
+        if getattr(a, name) is not None and getattr(a, name) < 1:
             raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
     return policies
 
 
+DEFAULT_TRIALS = 25
+
+
 def _seeds(a) -> list[int]:
+    if a.split is not None and a.seeds is not None:
+        raise ConfigError("--split and --seeds exclude each other")
+    if a.split == EVALUATION:
+        if a.trials is not None or a.seed_base is not None:
+            raise ConfigError(f"--split {EVALUATION} runs all {len(EVALUATION_SEEDS)} evaluation seeds; "
+                              "leave out --trials and --seed-base")
+        return list(EVALUATION_SEEDS)
+    trials = DEFAULT_TRIALS if a.trials is None else a.trials
+    base = DEVELOPMENT_SEEDS.start if a.seed_base is None else a.seed_base
+    if a.split == DEVELOPMENT:
+        try:
+            return development_seeds(trials, start=base)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
     if a.seeds is None:
-        return [a.seed_base + i for i in range(a.trials)]
+        if base < 0:
+            raise ConfigError(f"--seed-base must be >= 0, got {base}")
+        return [base + i for i in range(trials)]
     try:
         seeds = [int(x) for x in a.seeds.split(",") if x.strip()]
     except ValueError:
@@ -262,6 +322,24 @@ def _seeds(a) -> list[int]:
     if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
         raise ConfigError(f"--seeds must list distinct seeds >= 0, got {a.seeds!r}")
     return seeds
+
+
+def trials_config(specs: list[TrialSpec]) -> dict:
+    """Every ``TreeConfig`` field the trials run with, as ``executive.run`` parses their command
+    lines; a field that differs between trials (the seed, the policy mode) is None. A trial's own
+    ``summary.json`` has its exact configuration (with the cell's measured d0)."""
+    from executive.run import parse_options
+
+    return common_config(parse_options(s.argv()).config for s in specs)
+
+
+def _trial_entry(result: dict) -> dict:
+    """A trial's summary for ``results.json``: without the action log, and with only the commit of
+    its provenance (the rest is the evaluation's own, in ``meta.provenance``)."""
+    entry = {k: v for k, v in result.items() if k not in ("action_log", "provenance")}
+    prov = result.get("provenance") or {}
+    entry.update(commit=prov.get("commit"), dirty=prov.get("dirty"))
+    return entry
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -280,6 +358,14 @@ def main(argv: list[str] | None = None) -> int:
     specs = [TrialSpec(a.fabric, a.init, pol, seed, a.task, a.max_actions, a.s1,
                        out / "trials" / pol.replace("+", "_") / f"seed-{seed}", keypoint_weights)
              for pol in policies for seed in seeds]
+    try:
+        config = trials_config(specs)
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    # Taken before the trials start: the code and weights they are launched with.
+    provenance = describe(config, sys.argv[1:] if argv is None else argv, "executive.evaluate", seeds,
+                          {"keypoint_unet": keypoint_weights})
     done = [d for d in (load_done(s) for s in specs) if d is not None]
     todo = [s for s in specs if load_done(s) is None]
     print(f"{len(specs)} trials ({len(done)} already done) -> {out}", file=sys.stderr)
@@ -304,13 +390,19 @@ def main(argv: list[str] | None = None) -> int:
         print("interrupted: finished trials are kept; rerun the same command to resume", file=sys.stderr)
         return 130
     stats = aggregate(results, a.after)
-    meta = {"fabric": a.fabric, "init": a.init, "task": a.task, "trials": len(seeds), "seeds": seeds, "max_actions": a.max_actions,
-            "s1": a.s1, "seed_base": a.seed_base,
-            "keypoint_detector": "heuristic" if keypoint_weights is None else str(keypoint_weights),
-            "command": "python -m executive.evaluate " + " ".join(argv if argv is not None else sys.argv[1:])}
+    trial_commits = sorted({(r.get("provenance") or {}).get("commit") for r in results} - {None})
+    meta = {"fabric": a.fabric, "init": a.init, "task": a.task, "trials": len(seeds), "seeds": seeds,
+            "max_actions": a.max_actions, "s1": a.s1,
+            "seed_base": None if a.seeds is not None or a.split == EVALUATION else seeds[0],
+            "keypoint_detector": "heuristic" if keypoint_weights is None else portable_path(keypoint_weights),
+            "command": provenance["command"],
+            # Shortcuts into the provenance block, for readers of a record.
+            "seed_split": provenance["seed_split"], "commit": provenance["commit"], "dirty": provenance["dirty"],
+            "weights": provenance["weights"], "config": provenance["config"],
+            "trial_commits": trial_commits, "provenance": provenance}
     (out / "results.json").write_text(json.dumps({"meta": meta, "policies": stats,
-                                                  "trials": [{k: v for k, v in r.items() if k != "action_log"}
-                                                             for r in results]}, indent=2, default=str))
+                                                  "trials": [_trial_entry(r) for r in results]},
+                                                 indent=2, default=str))
     table = markdown_table(stats, meta, a.after)
     (out / "results.md").write_text(table)
     plot_curves(stats, out / "coverage_per_action.png", f"{a.fabric} from {a.init}: mean coverage per action")

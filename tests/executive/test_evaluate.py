@@ -69,7 +69,11 @@ def test_finished_trials_are_not_rerun(tmp_path):
                                       (["--seeds", "3,x"], "--seeds"),
                                       (["--s1", "0.8"], "S1 must be below S2"),
                                       (["--seeds", "3,3"], "--seeds"),
-                                      (["--keypoint-weights", "/nonexistent/unet.pt"], "does not exist")])
+                                      (["--keypoint-weights", "/nonexistent/unet.pt"], "does not exist"),
+                                      (["--split", "evaluation", "--trials", "5"], "all 25 evaluation seeds"),
+                                      (["--split", "development", "--seeds", "2000"], "exclude each other"),
+                                      (["--split", "development", "--seed-base", "2999", "--trials", "2"],
+                                       "leave the development range")])
 def test_bad_options_are_one_line_errors(argv, msg, capsys):
     assert main(argv) == 2
     assert msg in capsys.readouterr().err
@@ -94,4 +98,51 @@ def test_seeds_option_runs_exactly_those_seeds(tmp_path, capsys):
     assert main(["--init", "mild", "--task", "unfold", "--policy", "pp", "--seeds", "7,3", "--out", str(tmp_path)]) == 0
     res = json.loads((tmp_path / "results.json").read_text())
     assert res["meta"]["seeds"] == [7, 3] and res["meta"]["trials"] == 2
+    assert res["meta"]["seed_split"] == "unassigned" and res["meta"]["seed_base"] is None
+    # The shipped UNet by default, named by its path in the repository and its sha256.
+    unet = res["meta"]["weights"]["keypoint_unet"]
+    assert unet["path"] == res["meta"]["keypoint_detector"] == "perception/weights/keypoints_unet.pt"
+    assert len(unet["sha256"]) == 64
     assert sorted(t["seed"] for t in res["trials"]) == [3, 7]
+
+
+def _done(out, policy, seeds, commit="c0ffee"):
+    for seed in seeds:
+        d = out / "trials" / policy / f"seed-{seed}"
+        d.mkdir(parents=True)
+        summary = {**_summary(policy, seed, [0.72, 0.8], False, ["pick_place"]), "provenance": {"commit": commit}}
+        (d / "summary.json").write_text(json.dumps(summary))
+
+
+def test_evaluation_split_records_its_seeds_commit_and_provenance(tmp_path):
+    from dataclasses import fields
+
+    from executive.provenance import describe, git_state
+    from trees.config import TreeConfig
+
+    _done(tmp_path, "pp", range(9000, 9025))
+    assert main(["--init", "mild", "--task", "unfold", "--policy", "pp", "--split", "evaluation",
+                 "--heuristic-keypoints", "--out", str(tmp_path)]) == 0
+    meta = json.loads((tmp_path / "results.json").read_text())["meta"]
+    assert meta["seeds"] == list(range(9000, 9025)) and meta["seed_split"] == "evaluation"
+    assert meta["commit"] == git_state()["commit"] and meta["dirty"] == git_state()["dirty"]
+    assert meta["trial_commits"] == ["c0ffee"] and meta["weights"] == {}
+    prov = meta["provenance"]
+    assert set(prov) == set(describe(TreeConfig(), [], "executive.run", [], {}))  # a run's shape
+    assert prov["seed_split"] == "evaluation" and prov["command"].startswith("python -m executive.evaluate ")
+    assert sorted(prov["config"]) == sorted(f.name for f in fields(TreeConfig))
+    assert prov["config"]["seed"] is None  # one per trial
+    assert prov["config"]["unfold"]["policy"]["mode"] == "pp" and meta["config"] == prov["config"]
+    md = (tmp_path / "results.md").read_text()
+    line = next(ln for ln in md.splitlines() if ln.startswith("Code: "))
+    assert "seeds 9000-9024: evaluation split" in line and "`c0ffee`" in line
+    assert (meta["commit"] or "unknown")[:12] in line
+
+
+def test_default_seeds_are_development_seeds(tmp_path):
+    _done(tmp_path, "pp", (2000, 2001))
+    assert main(["--init", "mild", "--task", "unfold", "--policy", "pp", "--trials", "2", "--heuristic-keypoints",
+                 "--out", str(tmp_path)]) == 0
+    meta = json.loads((tmp_path / "results.json").read_text())["meta"]
+    assert meta["seeds"] == [2000, 2001] and meta["seed_split"] == "development" and meta["seed_base"] == 2000
+    assert "seeds 2000-2001: development split" in (tmp_path / "results.md").read_text()
