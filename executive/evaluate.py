@@ -8,9 +8,8 @@ written from all the trials' summaries.
 
 Seeds come from ``executive.seeds``: by default (or with ``--split development``) ``--trials``
 development seeds from the first, to tune; with ``--split evaluation`` all evaluation seeds, to
-report. ``results.json``'s
-``meta`` names the seeds' split, the commit and weights that ran, and every configuration field
-(``meta.provenance``, the same block as a run's ``summary.json``).
+report. ``results.json``'s ``meta`` names the seeds' split, the commit and weights that ran, and
+every configuration field (``meta.provenance``, the same block as a run's ``summary.json``).
 """
 from __future__ import annotations
 
