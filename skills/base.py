@@ -12,6 +12,10 @@ from the overhead camera on the next attempt and block the next approach.
 
 Dependencies arrive by keyword through ``tree.setup(backend=..., ik=..., planner=...,
 dual_arm=..., clearance=...)``.
+
+``phase_times`` says where the skill's backend time went: one ``skills.phases.PhaseTime`` per
+phase started, the way back after a failure included; their durations add up to the result's
+``duration_s``.
 """
 from __future__ import annotations
 
@@ -28,7 +32,7 @@ from skills.backend import ARMS, RobotBackend
 from skills.errors import BackendFailure, InvalidSkillInput, SkillFailure, UnreachableGrasp
 from skills.motion import MotionPlanner
 from skills.params import OBS_FRAME_KEY, OBS_MASK_KEY, SKILL_RESULT_KEY, SkillResult
-from skills.phases import Move, OpenGrippers, PhaseRunner
+from skills.phases import Move, OpenGrippers, PhaseRunner, PhaseTime
 
 REQUIRED_DEPENDENCIES = ("backend", "ik", "planner", "dual_arm", "clearance")
 
@@ -85,6 +89,8 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
         self._tracked_phase = None
         self.tracking: list[TrackingSample] = []
         self.last_plan_labels: tuple[str, ...] = ()
+        self._runners: list[PhaseRunner] = []  # this run's plan and, after a failure, the way back
+        self.phase_times: tuple[PhaseTime, ...] = ()
 
     # ---- dependency injection ------------------------------------------------------------
     def setup(self, **kwargs) -> None:
@@ -110,12 +116,15 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
         self._q_start_rad = np.asarray(self.backend.joint_positions_rad(), dtype=float).copy()
         self.tracking = []
         self._tracked_phase = None
+        self._runners = []
+        self.phase_times = ()
         self._start_time_s = self.backend.time_s()
         phases = self._guarded(lambda: self.plan(self._read_inputs()))
         if self._failure:
             return
         self.last_plan_labels = tuple(p.label for p in phases)
         self._runner = PhaseRunner(self.backend, phases)
+        self._runners.append(self._runner)
         self._guarded(self._runner.start)
         self._note_phase()
         if self._failure:
@@ -203,6 +212,7 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
             self._failure += f"; arms left in place: no way back ({e})"
             return False
         self._recovery = PhaseRunner(self.backend, phases)
+        self._runners.append(self._recovery)
         return self._tick_guarded_recovery(start=True)
 
     def _recovery_phases(self, q_now: np.ndarray) -> list:
@@ -272,6 +282,7 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
         return Status.SUCCESS if success else Status.FAILURE
 
     def _write_result(self, success: bool, reason: str) -> None:
+        self.phase_times = tuple(t for runner in self._runners for t in runner.timings)
         self.blackboard.set(SKILL_RESULT_KEY, SkillResult(
             skill=self.skill_name, success=success, reason=reason,
             duration_s=float(self.backend.time_s() - self._start_time_s),

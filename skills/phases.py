@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable, Protocol, Sequence
 
-from skills.backend import GraspReport, RobotBackend, TimedJointPath
+from skills.backend import ARMS, GraspReport, RobotBackend, TimedJointPath
 from skills.errors import NoClothGrasped
 
 
@@ -132,8 +132,27 @@ class Replan:
         return True
 
 
+@dataclass(frozen=True)
+class PhaseTime:
+    """The backend-clock time one started phase took: the control periods stepped while it was the
+    current phase. Instant phases (grippers, checks, replans) take 0 s."""
+
+    label: str
+    phase_type: str  # the phase's class name: "Move", "Hold", "CloseGrippers", "StretchUntilTaut", ...
+    start_s: float  # backend clock when it started
+    duration_s: float
+    cloth_held: bool  # a gripper held cloth when it started
+
+    @property
+    def end_s(self) -> float:
+        return self.start_s + self.duration_s
+
+
 class PhaseRunner:
-    """Runs phases in order; ``tick`` steps the backend at most once. Errors propagate."""
+    """Runs phases in order; ``tick`` steps the backend at most once. Errors propagate.
+
+    ``timings`` says where the backend time went, one ``PhaseTime`` per started phase; their
+    durations add up to the time the runner stepped the backend."""
 
     def __init__(self, backend: RobotBackend, phases: Sequence[Phase]):
         self._backend = backend
@@ -141,6 +160,7 @@ class PhaseRunner:
         self.current: Phase | None = None
         self.last_stepped: Phase | None = None  # the phase the latest backend step belonged to
         self.started: list[Phase] = []
+        self._clock: list[list] = []  # per started phase: [start_s, stepped_s, cloth_held]
 
     @property
     def finished(self) -> bool:
@@ -154,11 +174,20 @@ class PhaseRunner:
                 return
             self.current = self._queue.pop(0)
             self.started.append(self.current)
+            self._clock.append([float(self._backend.time_s()), 0.0, self._holding()])
             follow_ups = self.current.start(self._backend)
             self._queue[0:0] = list(follow_ups)
 
     def start(self) -> None:
         self._advance()
+
+    def _holding(self) -> bool:
+        return any(self._backend.is_holding(arm) for arm in ARMS)
+
+    @property
+    def timings(self) -> tuple[PhaseTime, ...]:
+        return tuple(PhaseTime(phase.label, type(phase).__name__, start, stepped, held)
+                     for phase, (start, stepped, held) in zip(self.started, self._clock))
 
     @property
     def caught_cloth(self) -> bool:
@@ -172,6 +201,9 @@ class PhaseRunner:
         self.last_stepped = None
         if self._backend.busy:
             self.last_stepped = self.current
+            t0 = self._backend.time_s()
             self._backend.step()
+            # The current phase is the last one started: the step's time is its time.
+            self._clock[-1][1] += float(self._backend.time_s() - t0)
         self._advance()
         return not self.finished
