@@ -74,7 +74,7 @@ def _run_trial(trial: Trial) -> dict:
     import torch
 
     from executive.cell import CellRequest, build_sim_cell
-    from perception.collect_grasps import DryRunActor
+    from learning.collect_grasps import DryRunActor
     from trees.config import TreeConfig
     from trees.deps import PerceptionKit, default_perception
     from trees.policy import choose_primitive

@@ -134,7 +134,7 @@ def write_coco(path: Path, samples: list[KeypointSample], info: dict | None = No
 def read_coco(path: Path) -> list[KeypointSample]:
     path = Path(path)
     if not path.is_file():
-        raise PerceptionError(f"no keypoint annotation file at {path} (run python -m perception.make_keypoint_dataset)")
+        raise PerceptionError(f"no keypoint annotation file at {path} (run python -m learning.make_keypoint_dataset)")
     d = json.loads(path.read_text())
     fabric_of = {c["id"]: c["name"] for c in d["categories"]}
     names_of = {c["id"]: c["keypoints"] for c in d["categories"]}

@@ -29,7 +29,7 @@ from perception.keypoints.mirror import MIRROR_AVERAGED, mirrored_average
 from perception.mask import HeightMapper, MaskConfig, check_mask
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent.parent / "weights" / "keypoints_unet.pt"
-TRAIN_COMMAND = "python -m perception.train_keypoints"
+TRAIN_COMMAND = "python -m learning.train_keypoints"
 
 
 @dataclass(frozen=True)
@@ -135,7 +135,7 @@ def load_unet_checkpoint(weights_path: Path) -> tuple[KeypointUNet, dict]:
     path = Path(weights_path)
     if not path.is_file():
         raise MissingWeights(f"keypoint UNet weights not found at {path}; train them with `{TRAIN_COMMAND}` "
-                             f"(after `python -m perception.make_keypoint_dataset`)")
+                             f"(after `python -m learning.make_keypoint_dataset`)")
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
         net = KeypointUNet(UNetConfig(**ckpt["config"]))

@@ -79,7 +79,7 @@ def test_jittered_crop_stays_close():
 
 
 def test_missing_weights_names_the_training_command(tmp_path):
-    with pytest.raises(MissingWeights, match="python -m perception.train_keypoints"):
+    with pytest.raises(MissingWeights, match="python -m learning.train_keypoints"):
         UNetKeypointDetector(tmp_path / "nope.pt")
 
 

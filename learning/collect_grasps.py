@@ -1,4 +1,4 @@
-"""``python -m perception.collect_grasps --workers N --samples K --out DIR``: self-supervised grasp
+"""``python -m learning.collect_grasps --workers N --samples K --out DIR``: self-supervised grasp
 data from the pybullet dry-run.
 
 Each episode builds the executive's sim cell (``executive.cell.build_sim_cell``) for one garment in
@@ -12,8 +12,8 @@ reward 0 and ``executed=False``: the net must learn that such pixels are worth n
 
 One worker process per core (``--workers``); worker w takes episodes w, w + N, w + 2N, ... and
 writes its own replay file, so a restarted collection skips the episodes already on disk.
-This entry point sits above the layers it drives (it imports executive/trees/skills lazily), like
-the executive's own CLI; the perception library modules do not import it.
+It builds the executive's cell and the trees' skill leaves, so it lives in ``learning``, above the
+layers it drives; perception only reads the replay files it writes.
 """
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ from perception.grasping.base import PRIMITIVES, GraspAction
 from perception.grasping.replay import GraspSample, ReplayWriter, done_episodes, view_to_uint8
 
 FABRICS = ("towel", "tshirt")
-SEED_OFFSET = 1000  # training episodes use seeds >= 1000; evaluation seeds 0..999 stay held out
+SEED_OFFSET = 1000  # episode k runs seed 1000 + k: clear of the benchmarks' seeds 0-999
 
 
 @dataclass(frozen=True)
@@ -288,7 +288,7 @@ def worker(w: int, cfg: CollectConfig, deadline: float) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m perception.collect_grasps", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m learning.collect_grasps", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--workers", type=int, default=2, help="worker processes (one per core)")
     p.add_argument("--samples", type=int, default=400, help="total samples to reach (resumed runs count what exists)")

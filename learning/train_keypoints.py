@@ -1,6 +1,6 @@
 """Train the keypoint UNet on the rendered dataset and report held-out errors at 640 x 480.
 
-    python -m perception.train_keypoints [--data DIR] [--epochs 60] [--out perception/weights/keypoints_unet.pt]
+    python -m learning.train_keypoints [--data DIR] [--epochs 60] [--out perception/weights/keypoints_unet.pt]
 
 Loss (the recipe in ``cpu-nets-budget.md`` that converges on this CPU): per-keypoint spatial-softmax
 cross-entropy against a Gaussian target (sigma 2 crop pixels) for visible keypoints, plus binary
@@ -36,9 +36,9 @@ from perception.keypoints.mirror import mirror_labels, mirrored_average
 from perception.keypoints.unet import (ALL_KEYPOINTS, DEFAULT_MIN_PEAK_MASS, DEFAULT_WEIGHTS, KeypointUNet,
                                        UNetConfig, channels_of, decode_heatmaps, keypoint_decision,
                                        load_unet_checkpoint, save_unet, trained_with_mirror)
-from perception.make_keypoint_dataset import DEFAULT_OUT
+from learning.make_keypoint_dataset import DEFAULT_OUT
 from perception.mask import FabricMasker, HeightMapper
-from perception.progress import Progress
+from learning.progress import Progress
 
 
 @dataclass(frozen=True)
@@ -332,7 +332,7 @@ def _eval_only(args, val_s: list[KeypointSample], masker: FabricMasker) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m perception.train_keypoints", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m learning.train_keypoints", description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=DEFAULT_OUT, help=f"dataset directory (default {DEFAULT_OUT})")
     ap.add_argument("--out", type=Path, default=DEFAULT_WEIGHTS)
     ap.add_argument("--epochs", type=int, default=TrainConfig.epochs)
@@ -380,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
     report_bf16 = evaluate(net, val_items, ucfg, bf16=True, mirror_average=mirror)
     single = evaluate(net, val_items, ucfg, bf16=False) if mirror else None
     baseline = evaluate_baseline(val_items)
-    meta = {"command": "python -m perception.train_keypoints " + " ".join(argv if argv is not None else sys.argv[1:]),
+    meta = {"command": "python -m learning.train_keypoints " + " ".join(argv if argv is not None else sys.argv[1:]),
             "train_images": len(train_items), "val_images": len(val_items), "epochs_run": len(history),
             "train_minutes": round(minutes, 1), "loss_per_epoch": [round(h, 4) for h in history],
             "train_config": asdict(tcfg), "mirror_average": mirror, "val_fp32": report,

@@ -1,6 +1,6 @@
 import numpy as np
 
-from perception.make_keypoint_dataset import _contract_names, _perturb, towel_variants, tshirt_variants
+from learning.make_keypoint_dataset import _contract_names, _perturb, towel_variants, tshirt_variants
 from sim.garments import TowelSpec, TShirtSpec, make_mesh
 
 
@@ -64,7 +64,7 @@ def test_layered_states_fold_more_of_the_shirt_than_single_folds():
 def _fake_render_states(variant, n_states, angles_deg, rng, settle_s=0.7, stats=None, layered=False):
     """Stands in for the simulator: tiny frames, keypoints spread over the view."""
     from kinematics.camera import PinholeCamera, RGBDFrame
-    from perception.make_keypoint_dataset import RenderedState
+    from learning.make_keypoint_dataset import RenderedState
     from perception.keypoints.base import KEYPOINT_NAMES
 
     m = np.eye(4)  # 1 m above the table, looking down
@@ -86,7 +86,7 @@ def _groups(path):
 
 
 def test_layered_states_leave_the_single_fold_split_unchanged(tmp_path, monkeypatch):
-    import perception.make_keypoint_dataset as mkd
+    import learning.make_keypoint_dataset as mkd
 
     monkeypatch.setattr(mkd, "render_states", _fake_render_states)
     base = ["--towel-variants", "3", "--towel-states", "2", "--tshirt-states", "2", "--towel-step-deg", "90",
@@ -108,7 +108,7 @@ def test_layered_states_leave_the_single_fold_split_unchanged(tmp_path, monkeypa
 def test_negative_state_counts_are_refused(tmp_path):
     import pytest
 
-    from perception.make_keypoint_dataset import main
+    from learning.make_keypoint_dataset import main
 
     with pytest.raises(SystemExit):
         main(["--out", str(tmp_path), "--layered-tshirt-states", "-1"])

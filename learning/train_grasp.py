@@ -1,4 +1,4 @@
-"""``python -m perception.train_grasp --replay DIR``: fit the grasp value net to collected samples.
+"""``python -m learning.train_grasp --replay DIR``: fit the grasp value net to collected samples.
 
 The loss is the MSE between the value at the executed view pixel (of the executed primitive's
 head) and the observed reward; every other pixel is unsupervised (FlingBot's rule). Views are
@@ -179,7 +179,7 @@ def train(samples: tuple[GraspSample, ...], cfg: TrainConfig, net_cfg: ValueNetC
 
 def build_parser() -> argparse.ArgumentParser:
     d = TrainConfig()
-    p = argparse.ArgumentParser(prog="python -m perception.train_grasp", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m learning.train_grasp", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--replay", type=Path, default=Path("data/grasp_replay"),
                    help="replay folder (collect_grasps --out)")
@@ -200,7 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from perception.progress import Progress
+    from learning.progress import Progress
 
     a = build_parser().parse_args(argv)
     try:
@@ -209,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
         contents = load_replay(a.replay)
         samples = contents.samples
         if not samples:
-            raise PerceptionError(f"{a.replay} holds no samples; run `python -m perception.collect_grasps` first")
+            raise PerceptionError(f"{a.replay} holds no samples; run `python -m learning.collect_grasps` first")
         net = GraspValueNet(ValueNetConfig(backbone=a.backbone))
         if a.init_keypoints is not None:
             net.load_backbone_from_keypoints(a.init_keypoints)

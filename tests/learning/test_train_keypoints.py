@@ -8,7 +8,7 @@ from perception.keypoints.dataset import KeypointSample, labels_from_points, sav
 from perception.keypoints.unet import KeypointUNet, UNetConfig
 from perception.mask import FabricMasker
 from perception.synthetic import overhead_camera, render_flat_frame, towel_outline
-from perception.train_keypoints import TrainConfig, evaluate, prepare, train
+from learning.train_keypoints import TrainConfig, evaluate, prepare, train
 
 
 def test_tiny_overfit_on_rendered_towels(tmp_path):
@@ -50,7 +50,7 @@ def _channel(fabric, name):
 
 
 def test_make_batch_mirrors_image_and_labels_together(tmp_path):
-    from perception.train_keypoints import Prepared, make_batch
+    from learning.train_keypoints import Prepared, make_batch
     from perception.keypoints.crop import CropTransform
     from perception.keypoints.unet import ALL_KEYPOINTS
 

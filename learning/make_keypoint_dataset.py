@@ -1,6 +1,6 @@
 """Render the keypoint dataset from the pybullet dry-run world.
 
-    python -m perception.make_keypoint_dataset [--out DIR] [--towel-states 8] [--tshirt-states 8]
+    python -m learning.make_keypoint_dataset [--out DIR] [--towel-states 8] [--tshirt-states 8]
         [--layered-towel-states 1] [--layered-tshirt-states 3]
 
 For every garment variant (10 towel sizes, 4 T-shirt shapes by default, as in the paper's dataset)
@@ -37,7 +37,7 @@ from kinematics.camera import PinholeCamera, RGBDFrame
 from kinematics.errors import FabricFoldError
 from perception.keypoints.dataset import (KeypointSample, labels_from_points, save_frame, split_by_group,
                                           write_coco)
-from perception.progress import Progress
+from learning.progress import Progress
 
 DEFAULT_OUT = Path(os.environ.get("FABRICFOLD_DATA", Path.home() / ".cache" / "fabricfold")) / "keypoints"
 MIN_COVERAGE = 0.65
@@ -226,7 +226,7 @@ def _random_colour(rng: np.random.Generator) -> np.ndarray:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m perception.make_keypoint_dataset", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m learning.make_keypoint_dataset", description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"dataset directory (default {DEFAULT_OUT})")
     ap.add_argument("--towel-variants", type=int, default=10)
     ap.add_argument("--towel-states", type=int, default=8, help="kept states per towel size (x10 rotations)")
@@ -288,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
     if layered:
         train_l, val_l = split_by_group(layered, args.val_fraction, np.random.default_rng(args.seed + 1))
         train, val = train + train_l, val + val_l
-    info = {"generator": "python -m perception.make_keypoint_dataset " + " ".join(argv or sys.argv[1:]),
+    info = {"generator": "python -m learning.make_keypoint_dataset " + " ".join(argv or sys.argv[1:]),
             "n_images": len(samples), "seconds": round(time.perf_counter() - t0, 1),
             "variants": [v for v, _, _, _ in variants], "min_mesh_coverage": MIN_COVERAGE, "state_stats": stats}
     write_coco(args.out / "train.json", train, info)

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from kinematics.errors import ConfigError
-from perception.collect_grasps import ActionOutcome, CollectConfig, random_index
+from learning.collect_grasps import ActionOutcome, CollectConfig, random_index
 
 
 def test_random_actions_only_pick_valid_view_pixels():
