@@ -92,7 +92,7 @@ def _parse_overrides(pairs: list[str], what: str) -> dict:
     return out
 
 
-def _keep_nodes_before(backend, method: str, when) -> list:
+def keep_nodes_before(backend, method: str, when) -> list:
     """Wrap ``backend.<method>`` so each call for which ``when(*args)`` holds first appends the
     cloth's nodes to the returned list."""
     kept, original = [], getattr(backend, method)
@@ -115,11 +115,11 @@ def _services_keeping_nodes(folder: Path, fold_config: FoldConfig):
         # Instrumentation only: the world's own methods, wrapped on this instance to record nodes.
         close, w = c.close, c.backend
         # Every overhead observation (one before each fold step, one at the end): the nodes it saw.
-        before = _keep_nodes_before(w, "capture", lambda camera="overhead": camera == "overhead")
+        before = keep_nodes_before(w, "capture", lambda camera="overhead": camera == "overhead")
         # Each release (the first arm of a two-arm release): how the fold laid the cloth down,
         # before the release and the retreat could move it.
-        opened = _keep_nodes_before(w, "open_gripper", lambda arm: w.is_holding(arm))
-        moves = _keep_nodes_before(w, "execute", lambda *args, **kwargs: True)
+        opened = keep_nodes_before(w, "open_gripper", lambda arm: w.is_holding(arm))
+        moves = keep_nodes_before(w, "execute", lambda *args, **kwargs: True)
 
         def close_and_keep():
             g = w.garment

@@ -330,12 +330,13 @@ def _resolution_config(kind: str, scale: float, **world) -> WorldConfig:
     return WorldConfig(garment=_spec(kind, scale), physics_hz=480.0 if scale < 1 else None, **world)
 
 
-def _fork_file(fork_dir: Path, kind: str, edge_m: float, seed: int) -> Path:
+def fork_file(fork_dir: Path, kind: str, edge_m: float, seed: int) -> Path:
+    """Where ``--fork-dir`` keeps the cloth of one (garment, mesh edge, seed) after the fling."""
     return Path(fork_dir) / f"{kind}_edge{edge_m * 1000:.2f}mm_seed{seed}.npy"
 
 
-def _parse_fork_file(path: Path) -> tuple[str, float, int]:
-    """(kind, edge scale against the default mesh, seed) of a ``_fork_file`` name."""
+def parse_fork_file(path: Path) -> tuple[str, float, int]:
+    """(kind, edge scale against the default mesh, seed) of a ``fork_file`` name."""
     try:
         kind, edge, seed = Path(path).stem.split("_")
         if kind not in _EPISODE_POINTS:
@@ -357,7 +358,7 @@ def run_replay(fork_dir, layer_spread_m: float | None = None, place_goal: str = 
           f"place goal {place_goal}:", flush=True)
     world = {} if layer_spread_m is None else {"grasp_layer_spread_m": layer_spread_m}
     for f in files:
-        kind, scale, seed = _parse_fork_file(f)
+        kind, scale, seed = parse_fork_file(f)
         cfg = _resolution_config(kind, scale, **world)
         t = time.perf_counter()
         r = replay_pick_place(cfg, np.load(f), place_goal=place_goal)
@@ -413,7 +414,7 @@ def run_resolution(kinds, trials: int, episodes=("place", "fling"), fork_dir=Non
                         print(f"  {kind:6s} {label:14s} place seed {seed}  nodes {r.nodes:4d}  coverage lifted "
                               f"{r.coverage_lifted:.3f} final {r.coverage_final:.3f}  ({r.wall_s:.0f} s wall)", flush=True)
                     else:
-                        fork = None if fork_dir is None else _fork_file(fork_dir, kind, cfg.garment.edge_m, seed)
+                        fork = None if fork_dir is None else fork_file(fork_dir, kind, cfg.garment.edge_m, seed)
                         e = scripted_episode(cfg, f"{label} seed {seed}", start_seed=seed, fork_path=fork)
                         final = e.coverage_final
                         _print_episode(e)

@@ -410,7 +410,7 @@ def predicted_catch(world, frame, pixel_px) -> list[int]:
     return world.pinched_nodes_at(grasp_point_m(frame, pixel_px))
 
 
-def _tucked_grasp(world, frame, mask, catch_sleeve: bool = True):
+def tucked_grasp(world, frame, mask, catch_sleeve: bool = True):
     """Holder pixel at the mask centre; dragger at the visible node of the tucked sleeve nearest
     its cuff on the flat shirt among those at least ``MIN_DRAG_GAP_M`` from the centre whose
     pinch would catch the sleeve itself (the sleeve as far out as can be seen and grasped beside
@@ -475,7 +475,7 @@ def drag_trial(seed: int, distance_m: float = PickDragConfig().drag_distance_m, 
             st = InitialStates().apply(w, "tucked_sleeve", seed)
             before = w.mesh_coverage()
             frame, mask = observe(w)
-            centre_px, drag_px, _ = _tucked_grasp(w, frame, mask, catch_sleeve)
+            centre_px, drag_px, _ = tucked_grasp(w, frame, mask, catch_sleeve)
             bb = py_trees.blackboard.Blackboard
             if kind == "drag":
                 a, b = np.array(centre_px), np.array(drag_px)

@@ -1,8 +1,8 @@
-"""The pick & drag benchmark's oracle drag point (``benchmarks.skills._tucked_grasp``)."""
+"""The pick & drag benchmark's oracle drag point (``benchmarks.skills.tucked_grasp``)."""
 import numpy as np
 import pytest
 
-from benchmarks.skills import _tucked_grasp, make_rig, observe, predicted_catch, visible_nodes
+from benchmarks.skills import make_rig, observe, predicted_catch, tucked_grasp, visible_nodes
 from sim.states import InitialStates
 
 pytestmark = pytest.mark.slow
@@ -19,8 +19,8 @@ def test_the_drag_point_is_one_whose_pinch_catches_the_sleeve_not_the_body_above
         flat = w.flat_nodes_m()
         in_sleeve = np.abs(flat[:, 0]) > w.garment.spec.body_width_m / 2 + 0.01
 
-        _, any_px, any_node = _tucked_grasp(w, frame, mask, catch_sleeve=False)
-        _, px, node = _tucked_grasp(w, frame, mask)
+        _, any_px, any_node = tucked_grasp(w, frame, mask, catch_sleeve=False)
+        _, px, node = tucked_grasp(w, frame, mask)
         assert visible_nodes(w, frame)[[any_node, node]].all()
         caught_any = predicted_catch(w, frame, any_px)
         assert caught_any and not in_sleeve[caught_any].any(), "premise: the old rule's pinch holds the body"

@@ -39,7 +39,7 @@ def test_a_slid_layer_shows_as_its_offset():
 
 
 def test_keep_nodes_before_records_only_the_calls_it_is_asked_to_and_passes_results_through():
-    from benchmarks.fold_quality import _keep_nodes_before
+    from benchmarks.fold_quality import keep_nodes_before
 
     class Backend:
         def __init__(self):
@@ -53,6 +53,6 @@ def test_keep_nodes_before_records_only_the_calls_it_is_asked_to_and_passes_resu
             return camera
 
     b = Backend()
-    kept = _keep_nodes_before(b, "capture", lambda camera="overhead": camera == "overhead")
+    kept = keep_nodes_before(b, "capture", lambda camera="overhead": camera == "overhead")
     assert b.capture() == "overhead" and b.capture("front") == "front" and b.capture(camera="overhead") == "overhead"
     assert [float(n[0, 0]) for n in kept] == [0.0, 2.0]

@@ -2,22 +2,22 @@
 import numpy as np
 import pytest
 
-from benchmarks.sim import _fork_file, _parse_fork_file, fitted_flat_position_m, replay_pick_place, run_replay
+from benchmarks.sim import fitted_flat_position_m, fork_file, parse_fork_file, replay_pick_place, run_replay
 from kinematics.errors import ConfigError, FabricFoldError
 from sim.garments import TowelSpec, make_mesh
 from sim.world import WorldConfig
 
 
 def test_fork_file_name_round_trips_kind_scale_and_seed(tmp_path):
-    f = _fork_file(tmp_path, "towel", 0.0125, 3)
-    kind, scale, seed = _parse_fork_file(f)
+    f = fork_file(tmp_path, "towel", 0.0125, 3)
+    kind, scale, seed = parse_fork_file(f)
     assert (kind, seed) == ("towel", 3) and scale == pytest.approx(0.5)
 
 
 @pytest.mark.parametrize("name", ["towel_seed3.npy", "sock_edge12.50mm_seed3.npy", "towel_edgeXmm_seed1.npy"])
 def test_a_foreign_file_name_is_a_clear_error(tmp_path, name):
     with pytest.raises(FabricFoldError, match="saved fling state"):
-        _parse_fork_file(tmp_path / name)
+        parse_fork_file(tmp_path / name)
 
 
 def test_replay_of_an_empty_directory_is_a_clear_error(tmp_path):

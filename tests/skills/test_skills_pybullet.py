@@ -38,7 +38,7 @@ def test_pick_drag_on_a_tucked_sleeve_pins_one_point_and_drags_the_other_outward
     # the mechanics in the real world: both grasps catch cloth, the drag runs to a target the drag
     # distance out along centre -> point, and the arms track it within 1 cm (that the holder's
     # joints stay fixed is checked in test_leaves_fake.py).
-    from benchmarks.skills import _tucked_grasp
+    from benchmarks.skills import tucked_grasp
     from sim.states import InitialStates
     from skills.pick_drag import PickDrag
     rig = make_rig("tshirt")
@@ -46,7 +46,7 @@ def test_pick_drag_on_a_tucked_sleeve_pins_one_point_and_drags_the_other_outward
         w = rig.world
         InitialStates().apply(w, "tucked_sleeve", 1)
         frame, mask = observe(w)
-        centre_px, drag_px, _ = _tucked_grasp(w, frame, mask)
+        centre_px, drag_px, _ = tucked_grasp(w, frame, mask)
         a, b = np.array(centre_px), np.array(drag_px)
         d = b - a
         py_trees.blackboard.Blackboard.set("/params/pd", LineGraspParams(
