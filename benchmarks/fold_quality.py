@@ -12,7 +12,7 @@ count, mean distance, and the mean residual vector across / along the *first* fo
 vector; a crumpled layer as a large distance with a small mean vector.
 
 ``--fold-set`` / ``--plan-set`` override ``FoldConfig`` / the garment's fold-plan config for a
-sweep (``--fold-set arc_span_fraction=0.75`` is the first sessions' circular arc).
+sweep (e.g. ``--fold-set arc_span_fraction=0.75``, a circular arc that ends short of the place).
 """
 from __future__ import annotations
 

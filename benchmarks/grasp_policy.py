@@ -4,14 +4,14 @@
 the learned policy and of the geometric baseline on dry-run observations.
 
 ``--compare``: mean coverage after ``--actions`` actions on held-out seeds (0..N-1; collection
-uses seeds >= 1000), towel and T-shirt from the crumpled state. Both policies run through the same
+uses seeds from 1000), towel and T-shirt from the crumpled state. Both policies run through the same
 loop, the unfold tree's rules: observe, Eq. 3 / Eq. 4 primitive choice
 (``trees.policy.choose_primitive``, rng seeded by the trial seed), the policy's best-first
 candidates; after a failed attempt (refused plan or missed grasp) the next untried candidate is
 used without a new draw; only attempts whose skill moved the arms count as actions, and at most
 ``5 x --actions`` attempts are made. One JSON file per trial in ``--out``: rerunning resumes.
 (Its actor turns candidates into skill parameters as the unfold tree does: an unfold pick & place
-lifts 0.05 m. The towel comparison of the third session ran with the skills' own 0.18 m.)
+lifts 0.05 m.)
 
 ``--pp-lift``: the coverage one pick & place changes by, per carry height. For each towel seed of
 ``--init`` (default mild: a towel with a corner or an edge folded over or under), a fresh world

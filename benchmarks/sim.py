@@ -145,8 +145,8 @@ def fitted_flat_position_m(nodes_m: np.ndarray, flat_nodes_m: np.ndarray, node: 
 
 def _pick_place_then_settle(w, arms, kind: str, settle, place_goal: str = "flat") -> PickPlaceTrace:
     """Pick the episode's keypoint, carry it 0.12 m up to its goal, lower to 2 cm, release, settle.
-    ``place_goal``: ``"flat"`` its position on the flat garment in the world (the episode as it
-    always was; after a fling that left the towel shifted this pushes the corner into the cloth),
+    ``place_goal``: ``"flat"`` its position on the flat garment in the world (the default; after a
+    fling that left the towel shifted this pushes the corner into the cloth),
     ``"fitted"`` its flat position relative to the cloth as it lies now (``fitted_flat_position_m``)."""
     if place_goal not in PLACE_GOALS:
         raise ConfigError(f"place_goal must be one of {PLACE_GOALS}, got {place_goal!r}")
@@ -182,15 +182,13 @@ def scripted_episode(config: WorldConfig, label: str = "default", early_settle: 
     ``fork_path``: save the cloth nodes (.npy) right after the fling's settle, so the pick & place
     can be replayed from there (``replay_pick_place``) without re-running the fling.
 
-    Why the 2x finer towel's pick & place loses more (fifth session, replays from seeds 1 and 3,
-    ``--replay``): (1) the fling leaves the towel shifted +y, 2.2-2.4 cm on the default mesh and
-    3.1-3.6 cm on the finer one, and the corner goes back to its flat position IN THE WORLD, i.e.
-    2.3 cm (default) / 2.9-3.8 cm (finer) into the cloth: the slack buckles (default loses a steady
-    0.011, 0.003-0.005 with ``place_goal="fitted"``; finer seed 3 0.060 -> 0.023); (2) the finer
-    mesh lands with the corner tucked under a flap (seed 1) or the far edge rolled (seed 3), which
-    the 2.5 cm mesh cannot form; the 2 cm pinch then holds the flap too (10 nodes up to 5.6 cm apart
-    on the flat cloth; with a 3 cm layer spread seed 1 loses 0.016, not 0.041). A real gripper
-    closing there would hold the flap as well, so neither is a world modelling fix."""
+    Why the 2x finer towel's pick & place loses more (``--fork-dir`` then ``--replay``): (1) the
+    fling leaves the towel shifted, more on the finer mesh, and the corner goes back to its flat
+    position IN THE WORLD, i.e. a few cm into the cloth, whose slack buckles (``place_goal="fitted"``
+    removes most of that loss); (2) the finer mesh can land with a corner tucked under a flap or
+    an edge rolled, which the default mesh cannot form, and the pinch then holds the flap too. A
+    real gripper closing there would hold the flap as well, so neither calls for a change to the
+    world model."""
     kind = config.garment.kind
     with PybulletWorld(config) as w:
         arms = ScriptedArms(w)
@@ -515,8 +513,8 @@ def run_drift(kinds, seeds: int, seed_start: int = 0, duration_s: float = 2.0, l
     """Each seeded crumpled state (from the cache, generated if missing) left alone on the table
     for ``duration_s`` of raw physics: how far its centre of mass slides (``sim.drift``). Returns
     the number of piles that slid more than ``limit_m`` or broke. One pile's figure is chaotic and
-    depends on what the process simulated before (crumpled seed 4: 0.5 cm in 1.5 s in a fresh
-    process, 60 cm after 200 steps of a flat shirt), so read the counts, not single seeds."""
+    depends on what the process simulated before (the same seed can slide millimetres in a fresh
+    process and decimetres after other simulations), so read the counts, not single seeds."""
     bad = 0
     states = InitialStates()
     for kind in kinds:

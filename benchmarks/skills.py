@@ -129,9 +129,8 @@ def corner_grasp_points(world, frame=None) -> dict[str, tuple[np.ndarray, float]
     """Per towel corner: (where to grasp it (m), how far that is from the corner on the flat towel (m)).
 
     An uncovered corner is grasped where it is. A corner under another layer cannot be pinched
-    from above: its pixel shows the layer on top, and the gripper anchors that layer instead
-    (crumpled towel seeds 3, 5, 9 of the fling benchmark held nodes 12-25 cm from their corners and
-    hung folded). When an uncovered node lies within ``CORNER_GRASP_OFFSET_M`` of it on the flat
+    from above: its pixel shows the layer on top, and the gripper anchors that layer instead, so
+    the lifted towel hangs folded. When an uncovered node lies within ``CORNER_GRASP_OFFSET_M`` of it on the flat
     towel (the corner turned just under), that node is grasped instead; farther, no uncovered
     point is the corner, and the corner's own position stays the grasp (the second number says how
     far the nearest uncovered node was).
@@ -160,13 +159,13 @@ def ranked_corner_pairs(world, prefer_long_edge: bool = False, grasps=None,
                         near_m: float = CORNER_GRASP_OFFSET_M) -> list[tuple[str, str]]:
     """The adjacent towel corner pairs, best to grasp first: a valid two-arm grasp if any pair is,
     both graspable near the corner if possible (an uncovered node within ``near_m`` of it on the
-    flat towel; ``grasps`` from ``corner_grasp_points``; ``near_m = 0``: the corner itself
-    uncovered, the rule before covered corners were grasped one ring in), then (with
+    flat towel; ``grasps`` from ``corner_grasp_points``; ``near_m = 0``: only a corner that is
+    itself uncovered), then (with
     ``prefer_long_edge``) the pair on one of the towel's long edges, then the pair farthest apart.
 
     Held by a short edge the towel hangs its long way down, and the hanging sim cloth narrows
-    toward its free edge (towel seeds 2, 3, 6, 8 by a 0.4 m edge: the far corners 0.16-0.27 m
-    apart when the swing starts; seeds 4, 7 by a 0.5 m edge: 0.37-0.45 m).
+    toward its free edge, so its far corners start the swing much closer together than when it is
+    held by a long edge.
     """
     grasps = grasps or corner_grasp_points(world)
     names = ("corner1", "corner2", "corner3", "corner4")
@@ -283,8 +282,8 @@ def fling_trial(garment: str, seed: int, rig: Rig | None = None, config=None,
         q0 = rig.world.joint_positions_rad()
         for a, b in pairs:
             # A pair whose plan is refused (nothing moved) falls back to the next one, as the
-            # executive's grasp recovery does: the ranking's validity mask is only reach and gap
-            # (towel seed 9's first pair collided the wrists, -53 mm, during the pickup).
+            # executive's grasp recovery does: the ranking's validity mask is only reach and gap,
+            # and a pair inside both can still collide the wrists during the pickup.
             observe(rig.world)
             py_trees.blackboard.Blackboard.set("/params/fling", line_params(rig.world, points[a], points[b]))
             leaf = Fling("fling", "/params/fling", config)
@@ -397,9 +396,8 @@ class DragTrial:
     place_status: str
 
 
-# Two upright grippers closer than this collide at the wrists on the way down (v7 tucked-sleeve
-# seeds 0, 2, 3, 5, 6, 7, 9: sleeve points 8-12 cm from the mask centre, every drag refused by the
-# clearance check; points 0.21-0.23 m apart planned).
+# Two upright grippers closer than this collide at the wrists on the way down: the clearance
+# check refuses drags whose points lie 8-12 cm apart and plans those 0.21 m and more apart.
 MIN_DRAG_GAP_M = 0.20
 
 
@@ -416,13 +414,12 @@ def tucked_grasp(world, frame, mask, catch_sleeve: bool = True):
     pinch would catch the sleeve itself (the sleeve as far out as can be seen and grasped beside
     the holder), else the visible sleeve node farthest from the centre.
 
-    The visible node nearest the cuff alone lay 8-12 cm from the centre on 7 of seeds 0-9 of the
-    v7 states (the sleeve under the body, a fold of it over the body): two grippers that close
-    collide. The farthest visible node alone is often the sleeve's root at the shoulder, and
-    dragging that pulled the body itself (seed 6: coverage 0.809 -> 0.592). A sleeve node seen
-    just beside the body's edge, with the body lying 1 cm above it, is pinched through the body
-    layer (the fingers meet the top layer first): on held-out seeds 13 and 14 the dragger held
-    three body nodes and dragged the body, not the sleeve (0.812 -> 0.771, 0.756 -> 0.710)."""
+    The visible node nearest the cuff alone often lies 8-12 cm from the centre (the sleeve under
+    the body, a fold of it over the body): two grippers that close collide. The farthest visible
+    node alone is often the sleeve's root at the shoulder, and dragging that pulls the body
+    itself. A sleeve node seen just beside the body's edge, with the body lying 1 cm above it, is
+    pinched through the body layer (the fingers meet the top layer first), and the drag then
+    pulls the body, not the sleeve."""
     from skills.geometry import mask_centroid_px
     g = world.garment
     nodes = world.cloth_nodes_m()
@@ -592,8 +589,8 @@ def main(argv=None) -> None:
     ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1 "
                     "(e.g. 10 for held-out fling seeds)")
     ap.add_argument("--only", default="", help="plan | pick_place | fold | fling | drag (default: all)")
-    # long-edge: held by a 0.4 m edge the towel hangs 0.5 m and its free end narrows to 0.10-0.27 m
-    # (seeds 0-3, 6); towel seeds 0-9 at 1960168: mean coverage 0.782 long-edge vs 0.766 farthest.
+    # long-edge by default: held by a short edge the towel hangs its long way down and its free end
+    # narrows (ranked_corner_pairs), so the fling spreads less of it.
     ap.add_argument("--towel-pair", choices=("farthest", "long-edge"), default="long-edge",
                     help="fling: which adjacent towel corners (see adjacent_corner_pair)")
     ap.add_argument("--fling-garments", default="towel,tshirt", help="fling: comma-separated garments")
@@ -604,7 +601,7 @@ def main(argv=None) -> None:
                     help="drag: how far the dragging arm pulls (m; default the skill's)")
     ap.add_argument("--drag-grasp", choices=("sleeve", "any-layer"), default="sleeve",
                     help="drag: the sleeve point must be one whose pinch catches the sleeve (default) or "
-                         "any visible sleeve point (the fifth session's oracle)")
+                         "any visible sleeve point, whatever layer its pinch catches")
     args = ap.parse_args(argv)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     if args.only in ("", "plan"):

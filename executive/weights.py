@@ -28,9 +28,9 @@ def _load(loader, path: Path, what: str):
 
 
 def keypoint_weights_option(weights: Path | None, heuristic: bool) -> Path | None:
-    """The CLIs' keypoint detector: the shipped UNet by default (held-out 2.73 px as it runs, in
-    bf16, against the heuristic's 37.6; perception/weights/README.md), other ``weights`` if given,
-    None (the geometric heuristic) with ``heuristic``."""
+    """The CLIs' keypoint detector: the shipped UNet by default (it beats the geometric heuristic
+    by an order of magnitude on held-out images; perception/weights/README.md), other ``weights``
+    if given, None (the geometric heuristic) with ``heuristic``."""
     if heuristic:
         if weights is not None:
             raise ConfigError("--heuristic-keypoints and --keypoint-weights exclude each other")

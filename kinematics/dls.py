@@ -32,7 +32,7 @@ class DlsConfig:
     # An attempt whose error has not halved within this many iterations is abandoned for a restart:
     # DLS either converges quickly or sits against a limit/singularity.
     stall_iterations: int = 12
-    random_restarts: int = 10  # 8 already solved 3000/3000 random workspace poses; a failure costs ~10 ms
+    random_restarts: int = 10  # more than reachable targets need (benchmarks.kinematics); a failure costs ~10 ms
     seed: int = 0
     # Targets farther than this from the shoulder (joint 2) are rejected without iterating; the
     # chain is ~1.02 m from joint 2 to the tool when stretched, the margin covers link offsets.

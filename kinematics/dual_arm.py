@@ -22,7 +22,7 @@ ARM_DOF = 7
 FINGER_JOINTS = ("left_finger_joint", "right_finger_joint")
 TOOL_FRAME = "tool_frame"
 END_EFFECTOR_FRAME = "end_effector_link"
-# Kinova's named poses (gen3-and-gripper.md), the same joint values for both arms.
+# Kinova's named poses (kortex_description's home and retract), the same joint values for both arms.
 HOME_Q_RAD = (0.0, 0.26, 3.14, -2.27, 0.0, 0.96, 1.57)
 RETRACT_Q_RAD = (0.0, -0.35, 3.14, -2.54, 0.0, -0.87, 1.57)
 

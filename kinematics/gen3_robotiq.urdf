@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!-- Kinova Gen3 7-DoF arm with a Robotiq-2F-85-like parallel gripper, ONE arm.
-     Written for FabricFold from the published kinematic numbers (kortex_description, see
-     shared/reference/gen3-and-gripper.md): joint origins/limits are Kinova's, collision shapes are
+     Written for FabricFold from Kinova's published kinematic numbers (the kortex_description URDF in
+     Kinovarobotics/ros_kortex, and the Gen3 user guide): joint origins/limits are Kinova's, collision shapes are
      primitive cylinders/boxes sized to enclose each link, inertias are those of the primitive with the
      published link mass (approximate: good enough for a position-controlled simulation).
      Continuous joints (1, 3, 5, 7) are modelled as revolute with +-2pi limits so that Pinocchio

@@ -230,12 +230,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"dataset directory (default {DEFAULT_OUT})")
     ap.add_argument("--towel-variants", type=int, default=10)
     ap.add_argument("--towel-states", type=int, default=8, help="kept states per towel size (x10 rotations)")
-    # 8, not 7 (ninth session): the T-shirt's held-out error hung on how a run read one bunched
-    # state; with one more state per shape (1952 images, still the issue's ~2000) the T-shirt error
-    # on the old split's states went 4.1 -> 3.0 px (perception/weights/README.md)
+    # with fewer states per shape the T-shirt's held-out error hangs on how a run reads one bunched
+    # state (perception/weights/README.md)
     ap.add_argument("--tshirt-states", type=int, default=8, help="kept states per T-shirt shape (x36 rotations)")
-    # tenth session: the UNet read shoulders and waist corners with low confidence on the layered
-    # shirts flings leave behind (no such state was in the dataset)
+    # without them the UNet reads shoulders and waist corners with low confidence on the layered
+    # shirts a fling leaves behind
     ap.add_argument("--layered-tshirt-states", type=int, default=3,
                     help="extra T-shirt states per shape with 2-3 folds over/under (x36 rotations)")
     ap.add_argument("--layered-towel-states", type=int, default=1,

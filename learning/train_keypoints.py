@@ -2,8 +2,8 @@
 
     python -m learning.train_keypoints [--data DIR] [--epochs 60] [--out perception/weights/keypoints_unet.pt]
 
-Loss (the recipe in ``cpu-nets-budget.md`` that converges on this CPU): per-keypoint spatial-softmax
-cross-entropy against a Gaussian target (sigma 2 crop pixels) for visible keypoints, plus binary
+Loss: per-keypoint spatial-softmax cross-entropy (plain MSE on Gaussian heatmaps collapses to
+near-zero maps) against a Gaussian target (sigma 2 crop pixels) for visible keypoints, plus binary
 cross-entropy on every keypoint's visibility logit; bf16 autocast for speed, evaluation in fp32.
 Input: the crop as RGB + mask + height above the table (``--no-height``: RGB + mask, the older
 weights' input). Augmentation keeps label semantics: crop jitter (zoom, shift),

@@ -15,7 +15,7 @@ Coverage is not clipped to 1: cloth raised above the table looks bigger to a per
 and hiding that would make the estimate silently wrong. ``FootprintCoverageEstimator`` removes that
 bias instead: it weights every mask pixel by the horizontal area it sees at its measured depth
 (``d^2 cos(alpha) / (fx fy cos(beta))``, alpha the ray's angle to the optical axis, beta to the
-vertical), so a pile 5 cm high no longer counts ~8 % too large. It needs valid depth on the cloth.
+vertical), so a pile 5 cm high does not count ~8 % too large. It needs valid depth on the cloth.
 """
 from __future__ import annotations
 

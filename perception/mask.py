@@ -32,8 +32,8 @@ class MaskConfig:
     # The default is the 0.8 m dual-Gen3 cloth workspace plus margin, stopping short of the arm
     # bases at x = +-0.6 m (their housings stand inside the height band and would count as cloth)
     # and of the parked grippers (retract pose: 0.21 m up at x = +-0.465 m; their finger tips'
-    # table-plane points reach in to x = +-0.52 m, and at 0.52 their 104-pixel slivers widened
-    # the keypoint crop of a towel until the UNet missed its corners).
+    # table-plane points reach in to x = +-0.52 m, and their slivers would widen the keypoint crop
+    # of a towel until the UNet misses its corners).
     workspace_xy_m: tuple[float, float, float, float] | None = (-0.50, 0.50, -0.6, 0.6)
     # Table colour (RGB 0..255); None = the median colour of the image border (cloth rarely
     # reaches all four borders of the overhead view).

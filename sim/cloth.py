@@ -1,8 +1,8 @@
 """Cloth as a pybullet deformable (mass-spring) soft body: material, loading, node read/write.
 
-Material defaults are the measured ones from the project's pybullet fact sheet: with
-``springDampingAllDirections=1`` (pybullet's own examples) the sheet behaves like cardboard, and
-elastic springs are explicit, so stiffer springs need a higher physics rate. The spring constants
+Material defaults: with ``springDampingAllDirections=1`` (as in pybullet's own examples) the sheet
+behaves like cardboard, and bullet3's mass-spring model integrates the elastic springs explicitly
+(only damping is implicit), so stiffer springs need a higher physics rate. The spring constants
 are the material's at the garment kind's default mesh edge; a finer or coarser mesh loads them
 scaled (``sim.material``) so it is the same material, not stiffer-bending or floppier cloth.
 """

@@ -1,20 +1,14 @@
 """How far an untouched cloth's centre of mass slides across the table under raw physics.
 
 Nothing pushes a cloth lying on the table sideways, so its centre of mass must not travel: a
-resting pile can spread, but not slide 0.8 m. In pybullet it does, for self-colliding cloth. What
-was measured (fold_tshirt seed 0, 4th fling, forking the process at the release): the whole shirt
-accelerated from the release on (~2.5 m/s^2) and reached the table's end at 1.7 m/s 0.7 s later,
-during the 1 s settle hold, before the arms moved; no anchor was left, the untouched-rest rule
-never engaged, and the arms played no part (arms teleported away: bit-identical result);
-on a frictionless table it slid faster (2 m at 2 m/s^2), with table friction 2 it slid 18 cm;
-physics at 960 or 1920 Hz or 5-200 solver iterations changed nothing; the same pile floating in
-zero gravity without a table kept its centre of mass to 0.1 mm, and without self-collision it lay
-still on the table. So the push needs self-contact and table contact together. Bullet 3's
-``btSoftBody::applyRepulsionForce`` matches that: when the node or a corner of the face of a
-self-contact pair is constrained (in contact with a rigid body), it doubles the impulse and gives
-it to the free side only, along the face normal; in a crumpled pile those normals are tilted, so
-the table ends up supplying a sideways push. This module measures the slide; the world runs raw
-physics steps (``step_physics``), so the untouched-rest rule does not hide it.
+resting pile can spread, but not slide. In pybullet a self-colliding pile does, and only when
+self-contact and table contact come together (without either it stays put). Bullet3's
+``btSoftBody::applyRepulsionForce`` explains it: when one side of a self-contact pair touches a
+rigid body, the impulse goes, doubled, to the free side along the face normal; in a crumpled pile
+those normals are tilted, so the table ends up supplying a sideways push. That is why neither
+garment self-collides by default. This module measures the slide (``python -m benchmarks.sim
+--drift``); the world runs raw physics steps (``step_physics``), so the untouched-rest rule does
+not hide it.
 """
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 ``ClothParams`` holds the constants AT THE REFERENCE EDGE, the edge of that garment kind's default
 mesh (``sim.garments.default_spec(kind).edge_m``: towel 0.025 m, T-shirt 0.04 m), so the default
-meshes load exactly the constants they always did. A mesh of edge ``h`` loads each constant times
+meshes load exactly ``ClothParams``' constants. A mesh of edge ``h`` loads each constant times
 ``(h / h_ref) ** exponent``.
 
 Why these exponents (pybullet 3.2.7's ``btDeformableMassSpringForce``, what ``loadSoftBody(...,
@@ -25,18 +25,11 @@ per m^2 of ``~h^2`` kg/m^2 each.
   constant, exponent -4. (The resistance has no linear term - a flat sheet bends freely at first -
   which is why it falls so steeply with the edge.)
 
-Static checks, away from the episodes the world is judged on (``python -m benchmarks.material``,
-towel cloth, default edge at 240 Hz vs half edge at 480 Hz; fifth session, 2 shared cores):
-
-- Stretch, a 0.10 x 0.40 m strip hanging from its top edge: strain 1.71 % (default mesh) vs 1.79 %
-  (half edge): exponent 0 holds to 5 % (the exponent that would match exactly is about -0.07).
-- Bending could NOT be calibrated statically. A 0.30 x 0.10 m strip pushed 6 cm over a table edge
-  hangs nearly straight down whatever the bending constant: half-edge tip drop 5.55 / 5.56 / 5.55 /
-  5.51 cm at exponents 0 / -2 / -4 / -6, default mesh 5.31 cm; the same with a 50x stiffer
-  material (default 5.18 cm, half edge 5.53 ... 5.25 cm). Springs with no linear bending resistance
-  leave the cloth limp under its own weight at any constant that stays stable, and what differs
-  between the meshes is the default mesh's 2.5 cm hinge over the table edge. So -4 is the derived
-  value, not a fitted one; the episode comparison (``benchmarks.sim --resolution``) is validation.
+Static checks (``python -m benchmarks.material``, default vs half-edge mesh): a strip hanging from
+its top edge stretches alike on both meshes, so exponent 0 holds for stretch. Bending cannot be
+checked statically: a strip pushed over a table edge hangs nearly straight down at any stable
+bending constant (the springs have no linear bending resistance), so -4 is the derived value, not
+a fitted one; the episode comparison (``python -m benchmarks.sim --resolution``) validates it.
 """
 from __future__ import annotations
 
@@ -52,8 +45,8 @@ class MaterialScaling:
     """Exponents of ``(edge / reference edge)`` applied to ``ClothParams``' spring constants.
 
     Defaults are the derivation in the module docstring (stretch checked statically, bending not
-    measurable statically); ``MaterialScaling.none()`` is the old behaviour (the same per-spring
-    constants on every mesh, i.e. a different material)."""
+    measurable statically); ``MaterialScaling.none()`` loads the same per-spring constants on
+    every mesh, i.e. a different material per mesh (for comparison)."""
 
     elastic_exponent: float = 0.0
     damping_exponent: float = 0.0

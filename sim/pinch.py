@@ -2,9 +2,8 @@
 
 The fingers pinch whatever cloth *surface* passes through the pinch region, not only the mesh
 nodes inside it: on the T-shirt's 4 cm mesh a triangle's centre lies 2.3 cm from its corners, so
-a node-only test with a 2 cm region missed a closing gripper that was squarely on the shirt
-(the executive's T-shirt episodes ended in "no cloth grasped" on piles). When the region falls
-between nodes, a triangle that passes within it contributes its three nodes.
+a node-only test with a 2 cm region misses a gripper closing squarely on the shirt. When the
+region falls between nodes, a triangle that passes within it contributes its three nodes.
 """
 from __future__ import annotations
 
@@ -47,13 +46,13 @@ def pinched_nodes(nodes_m: np.ndarray, triangles: np.ndarray, pinch_m: np.ndarra
     carrying the cloth pulls long strands). Empty when no cloth surface comes within ``radius_m``.
 
     Triangles count only when no node is inside, so on a mesh fine enough for nodes to be caught
-    (the towel's 2.5 cm) the patch is what it always was.
+    (the towel's 2.5 cm) the patch is just the nodes inside the region.
 
     With ``rest_nodes_m`` (the flat mesh) only the layer the fingers meet is caught: nodes whose
     rest position lies within ``max_rest_spread_m`` of the nearest caught node's. Without
-    self-collision (the towel) the layers of a pile pass through each other, and a pinch region
-    on a corner also held nodes 32-53 cm away on the cloth (4 of 10 crumpled seeds), so the
-    lifted towel hung folded.
+    self-collision the layers of a pile pass through each other, and a pinch region on a corner
+    would also hold the layers under it, far from the corner on the cloth, so the lifted cloth
+    would hang folded.
     """
     nodes_m = np.asarray(nodes_m, dtype=float)
     dist = np.linalg.norm(nodes_m - pinch_m, axis=1)

@@ -15,10 +15,9 @@ A state is a node array keyed by garment spec, cloth material, physics rate, sta
 generator version. Same seed -> same state, bit for bit, because every state is generated in a
 fresh Python process (``StateConfig.fresh_process``): with self-collision (T-shirt) pybullet's
 result depends on what the *process* simulated before, even across ``disconnect`` / a new client /
-``resetSimulation`` (measured: a crumpled T-shirt generated twice in one process differed by up to
-15 cm, the same two generations in a second process reproduced both hashes exactly, and a prior
-empty, freshly built, or briefly stepped world in the process changed nothing). The towel, without
-self-collision, is reproducible even within a process.
+``resetSimulation`` (a crumpled T-shirt generated twice in one process differs by centimetres; each
+generation repeated in a fresh process reproduces exactly). The towel, without self-collision, is
+reproducible even within a process.
 """
 from __future__ import annotations
 
@@ -40,17 +39,10 @@ from sim.proxy import ProxyGripper, move_together
 # Appended, never reordered: a state's index seeds its random stream.
 STATES = ("flat", "crumpled", "mild", "tucked_sleeve", "half")
 # Bumped (per garment kind) whenever that kind's generation changes, so stale cached states miss.
-# v4 (T-shirt only): crumple attempts restart from flat and lift higher; generation in a fresh
-# process. (A v5 with a softer T-shirt self-contact was tried and reverted; v4 states are valid again.)
-# The towel's generation is unchanged (and was already reproducible), so its key is too.
 # The random stream stays seeded by _RNG_STREAM so a change keeps the draws it does not touch.
-# v5 (T-shirt): tucked_sleeve gets tucked_max_attempts and keeps its best attempt.
 _GENERATOR_VERSION = MappingProxyType({"towel": 3, "tshirt": 5})
 # A state whose generation changed on its own gets its own version, so the kind's other states
 # (e.g. the T-shirt's crumpled piles, which take the longest to make) keep their cache keys.
-# tucked_sleeve 6: the fallback tuck after the v5 attempts miss (a seed they pass is unchanged).
-# tucked_sleeve 7: every attempt also needs tucked_min_under_fraction of a sleeve under the body
-# (v5 states whose sleeve lay beside or on the body now come from a later attempt or the fallback).
 _STATE_VERSION = MappingProxyType({("tshirt", "tucked_sleeve"): 7})
 _RNG_STREAM = 1
 
@@ -67,11 +59,10 @@ def default_cache_dir() -> Path:
 class CrumpleConfig:
     """How one garment kind is crumpled: lift a random node ``lift_m`` (uniform range) up, lower it
     while circling at ``radius_m``. ``restart_from_flat``: a failed attempt (coverage or spread off
-    target) starts again from a fresh flat draw instead of re-crumpling the pile. For the
-    self-colliding T-shirt at generator v3 (seeds 0-6), re-crumpling pulled nodes out of piles:
-    one seed exploded, one sank 1.2 cm into the table, one left a strand 0.86 m out. A lift of
-    0.5-0.65 m lets the whole shirt hang before it is coiled down, so the first attempt usually
-    lands <= 0.3 (v4 over 50 seeds: 0 explosions, 1 seed sank 1.1 cm under a tall pile)."""
+    target) starts again from a fresh flat draw instead of re-crumpling the pile: re-crumpling a
+    self-colliding pile pulls nodes out of it (explosions, nodes sunk into the table, strands far
+    out). The T-shirt's higher lift lets the whole shirt hang before it is coiled down, so its
+    first attempt usually lands on target."""
 
     lift_m: tuple[float, float] = (0.3, 0.45)
     radius_m: tuple[float, float] = (0.04, 0.09)
@@ -89,13 +80,11 @@ class TuckFallbackConfig:
     """The tuck tried after every regular tucked-sleeve attempt missed (coverage or sleeve under
     the body).
 
-    Measured on the v5 attempts (seeds 0, 5, 12): tucking both sleeves never came near the target
-    (coverage 0.45-0.50), and a deep single tuck lost ~22 % of the *body's* area as well as the
-    sleeve's, because the side lifted 0.18 m and pulled inward lands in a standing crease (coverage
-    0.71-0.76). Lifting the side ``lift_m`` = 0.14 m straight up, putting the cuff ``into_body`` of
-    the way from the body's side edge to its centre and laying the side down ``lay_out`` of that
-    distance outward kept 86-91 % of the body (coverage 0.78-0.82 on seeds 2, 5, 12, both sides)
-    with 26-44 % of the sleeve's nodes under body nodes."""
+    Tucking both sleeves misses the coverage target, and a deep tuck whose side is lifted high and
+    pulled inward leaves the body in a standing crease. So one sleeve: the side is lifted
+    ``lift_m`` straight up, the cuff put ``into_body`` of the way from the body's side edge to its
+    centre, and the side laid down ``lay_out`` of that distance outward, which keeps most of the
+    body flat with part of the sleeve under it."""
 
     attempts: int = 4
     into_body: tuple[float, float] = (0.5, 0.65)
@@ -137,10 +126,10 @@ class StateConfig:
     mild_min_coverage: float = 0.7
     mild_max_coverage: float = 0.95
     tucked_min_coverage: float = 0.75
-    # Without self-collision (fourth session) 8 of the first 18 seeds reached 0.75 in 4 attempts.
+    # Without self-collision, four attempts reach the coverage target on fewer than half the seeds.
     tucked_max_attempts: int = 10
-    # A sleeve "tucked" with fewer of its nodes under the body slid back out (or lay beside it):
-    # 3 of v5's first 18 states that passed the coverage target had none under the body.
+    # A "tucked" sleeve with fewer of its nodes under the body has slid back out or lies beside it,
+    # even when the coverage target passes.
     tucked_min_under_fraction: float = 0.2
     tucked_fallback: TuckFallbackConfig = TuckFallbackConfig()
     half_coverage: tuple[float, float] = (0.42, 0.58)
@@ -410,7 +399,7 @@ class StateCache:
         fields = {"garment": asdict(cfg.garment), "cloth": asdict(cfg.cloth_params),
                   "hz": cfg.physics_rate_hz, "v": _GENERATOR_VERSION[world.garment.kind]}
         state_v = _STATE_VERSION.get((world.garment.kind, name))
-        if state_v is not None:  # only then, so every other state's key is what it was
+        if state_v is not None:  # only then, so the other states keep their keys
             fields["state_v"] = state_v
         ident = json.dumps(fields, sort_keys=True, default=str)
         digest = hashlib.sha1(ident.encode()).hexdigest()[:12]

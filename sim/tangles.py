@@ -2,9 +2,8 @@
 
 Real fabric cannot pass through itself, but pybullet's self-collision only tests nodes against
 faces, so on a coarse mesh an edge can slip through a layer between two steps. Once it has, the
-self-contact holds the thread in place: the edge stays stretched at rest (crumpled T-shirt, v4
-seed 0: three edges at 2.7-2.8x their rest length for a whole episode) and the contact keeps
-pushing. A stretched edge that pierces a triangle it does not belong to is the measurable sign.
+self-contact holds the thread in place: the edge stays stretched at rest (to several times its rest
+length, for a whole episode) and the contact keeps pushing. A stretched edge that pierces a triangle it does not belong to is the measurable sign.
 """
 from __future__ import annotations
 

@@ -1,9 +1,8 @@
 """One image place per keypoint: the heatmap decoding that keeps keypoints apart, and the towel's
 canonical corner order on what was detected.
 
-On the held-out split, 90 % of the UNet's summed pixel error came from 8 % of its detections, and
-three in four of those sat on *another* keypoint's label: the left-sleeve heatmap peaking on the
-right sleeve (33 of 77), waist, shoulder and towel-corner swaps. Two keypoints are never the same
+Most of the UNet's large errors are a heatmap peaking on *another* keypoint's label (the left
+sleeve's on the right sleeve; waist, shoulder and towel-corner swaps). Two keypoints are never the same
 cloth point, so a keypoint whose peak lands on a stronger keypoint's peak is re-read from the rest
 of its heatmap (its peak mass then says how sure that second reading is, and the usual detection
 threshold applies). Towel corners are renamed by ``order_towel_corners`` on the detected

@@ -1,6 +1,6 @@
 """Crop-to-cloth: the square around the fabric mask, resized to the net's input size, and back.
 
-Full-resolution 640 x 480 inference does not fit the 30 ms budget on this CPU; a square crop of the
+Full-resolution 640 x 480 inference does not fit the 30 ms budget on a CPU; a square crop of the
 mask's bounding box (plus a margin) resized to 128 px does, and keeps the cloth as large as the
 input allows. ``CropTransform`` maps pixels both ways so keypoints come back in full-image pixels.
 """

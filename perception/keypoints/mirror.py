@@ -5,8 +5,8 @@ symmetric outline, so its mirror is the shirt turned over with left and right ex
 corners are named by the paper's position rule, which the mirror turns counter-clockwise, so
 training renames them by the rule again. At test time only the T-shirt is averaged with its mirror
 (``MIRROR_AVERAGED``): a towel's corner channels have no fixed partner in the mirrored pass, and
-pairing them by where their heatmaps peak made the held-out towel error worse (10.3 -> 11.6 px,
-while the T-shirt's fell 4.7 -> 3.2 px; perception/weights/README.md).
+pairing them by where their heatmaps peak made the held-out towel error worse, while the
+T-shirt's fell by a third.
 """
 from __future__ import annotations
 

@@ -96,9 +96,8 @@ class KeypointUNet(nn.Module):
         bottleneck, skips = self._encode(x)
         feats = self._decode(bottleneck, skips)
         # The heads run in fp32 even under bf16 autocast: bf16 logits of magnitude ~20 are rounded
-        # to 1/8, which coarsens the soft-argmax weights the sub-pixel decoding uses (held-out
-        # 4.19 px with bf16 heads, 4.07 with fp32 heads, 3.99 all fp32 on the eighth session's weights),
-        # and the heads cost ~nothing.
+        # to 1/8, which coarsens the soft-argmax weights the sub-pixel decoding uses (a measurable
+        # share of the held-out error), and the heads cost ~nothing.
         with torch.autocast(x.device.type, enabled=False):
             return self.heat(feats.float()), self.vis(bottleneck.float().mean(dim=(2, 3)))
 
@@ -116,9 +115,8 @@ def decode_heatmaps(logits: torch.Tensor | np.ndarray, window: int = 2) -> tuple
 
 # The peak mass of a perfect prediction (the sigma = 2 px training target) in the 5 x 5 window.
 PERFECT_PEAK_MASS = 0.62
-# Chosen on the training split of the shipped weights (perception/weights/README.md): below it the
-# heatmap is too diffuse for the peak to be trusted (training images: 78 % of visible keypoints
-# kept at 5 px mean error, 28 % of occluded ones wrongly kept).
+# Chosen on the training split, never the validation split: below it the heatmap is too diffuse
+# for its peak to be trusted.
 DEFAULT_MIN_PEAK_MASS = 0.4
 
 
