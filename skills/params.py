@@ -20,12 +20,15 @@ class LineGraspParams:
     Two grasp pixels on the line through ``center_px`` at ``angle_rad`` (from +u toward +v),
     ``width_px`` apart, or at the fabric mask's extremes on that line when ``width_px`` is None.
     ``wrist_rad`` is phi, the tool rotation about the base y axis.
+    ``drag_to_px`` (pick & drag only): the first grasp pins, the second is dragged to this pixel
+    (None: the second grasp farther from the mask centre is dragged away from it).
     """
 
     center_px: tuple[float, float]
     angle_rad: float
     width_px: float | None = None
     wrist_rad: float = 0.0
+    drag_to_px: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)

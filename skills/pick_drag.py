@@ -17,7 +17,7 @@ from skills.backend import ARMS
 from skills.base import SkillInputs, SkillLeaf
 from skills.config import PickDragConfig
 from skills.errors import InvalidSkillInput
-from skills.geometry import mask_centroid_px, resolve_line_grasp
+from skills.geometry import line_grasp_pixels, mask_centroid_px, resolve_line_grasp
 from skills.motion import MotionPlanner
 from skills.params import LineGraspParams
 from skills.phases import CheckHolding
@@ -40,6 +40,8 @@ def plan_pick_drag(motion: MotionPlanner, inputs: SkillInputs, cfg: PickDragConf
     da = motion.dual_arm
     bases = {arm: da.base_pose(arm).position_m for arm in ARMS}
     grasp = resolve_line_grasp(inputs.frame, params, inputs.mask, bases, cfg.grasp.geometry)
+    if params.drag_to_px is not None:
+        return _plan_drag_to(motion, inputs, params, grasp, cfg)
     centre = inputs.frame.camera.pixel_ray_to_plane(mask_centroid_px(inputs.mask)[None], 0.0)[0]
     dist = {arm: float(np.linalg.norm(pt[:2] - centre[:2])) for arm, (_, pt) in grasp.items()}
     holder = min(ARMS, key=lambda a: dist[a])
@@ -56,6 +58,42 @@ def plan_pick_drag(motion: MotionPlanner, inputs: SkillInputs, cfg: PickDragConf
     last_miss, q_drag, target, d = None, None, None, cfg.drag_distance_m
     while d >= cfg.min_drag_distance_m - 1e-9:
         target = np.array([*(start[:2] + d * away), start[2] + cfg.drag_lift_m])
+        try:
+            (q_drag,) = motion.chain(got.q_end_rad, [{dragger: Pose(target, poses[dragger].rotation)}])
+            break
+        except UnreachablePose as e:
+            last_miss, q_drag = e, None
+            d -= 0.05
+    if q_drag is None:
+        raise last_miss
+    done = release_and_retreat(motion, q_drag, ARMS, inputs.q_start_rad, cfg.grasp, lift_m=cfg.release_lift_m)
+    phases = got.phases + [move(motion, got.q_end_rad, [q_drag], "drag"), CheckHolding(ARMS)] + done.phases
+    return PickDragPlan(phases, holder, dragger, {a: g[1] for a, g in grasp.items()}, target, float(d))
+
+
+def _plan_drag_to(motion: MotionPlanner, inputs: SkillInputs, params: LineGraspParams, grasp: dict,
+                  cfg: PickDragConfig) -> PickDragPlan:
+    """The first grasp pins, the second is dragged to ``params.drag_to_px`` on the table (a part
+    carried back to where it belongs); the drag is cut short, in 5 cm steps, where the dragging
+    arm cannot reach the whole way."""
+    da = motion.dual_arm
+    _, second = line_grasp_pixels(params, inputs.mask, cfg.grasp.geometry)
+    dragger = min(ARMS, key=lambda a: float(np.linalg.norm(grasp[a][0] - second)))
+    holder = "right" if dragger == "left" else "left"
+    start = grasp[dragger][1]
+    goal = inputs.frame.camera.pixel_ray_to_plane(np.asarray(params.drag_to_px, float)[None], 0.0)[0]
+    if not np.all(np.isfinite(goal)):
+        raise InvalidSkillInput(f"drag_to_px {params.drag_to_px!r} does not meet the table")
+    along = goal[:2] - start[:2]
+    full = float(np.linalg.norm(along))
+    if full < 1e-3:
+        raise InvalidSkillInput("the drag target is where the dragged grasp already is")
+    along /= full
+    poses = {arm: Pose(pt, da.grasp_rotation(arm, params.wrist_rad)) for arm, (_, pt) in grasp.items()}
+    got = approach_and_grasp(motion, inputs.q_start_rad, poses, cfg.grasp)
+    last_miss, q_drag, target, d = None, None, None, full
+    while d >= min(cfg.min_drag_distance_m, full) - 1e-9:
+        target = np.array([*(start[:2] + d * along), start[2] + cfg.drag_lift_m])
         try:
             (q_drag,) = motion.chain(got.q_end_rad, [{dragger: Pose(target, poses[dragger].rotation)}])
             break

@@ -10,6 +10,7 @@ from py_trees.common import Access, Status
 
 from kinematics.errors import ConfigError, FabricFoldError
 from perception.grasping.base import GraspAction, GraspPolicy
+from perception.grasping.restore import RestoreConfig, RestorePlanner
 from skills.params import LineGraspParams, PickPlaceParams
 from trees.episode import AttemptSpec
 from trees.validity import ActionValidity, ActionValidityConfig, filter_valid
@@ -49,7 +50,9 @@ def to_skill_params(action: GraspAction, config: CandidateParamsConfig | None = 
     if action.primitive in ("fling", "pick_drag"):
         return LineGraspParams(center_px=center, angle_rad=float(action.angle_rad),
                                width_px=None if action.width_px is None else float(action.width_px),
-                               wrist_rad=float(action.wrist_rad))
+                               wrist_rad=float(action.wrist_rad),
+                               drag_to_px=None if action.target_px is None else
+                               (float(action.target_px[0]), float(action.target_px[1])))
     if action.width_px is None or not math.isfinite(action.width_px):
         raise GraspConversionError(f"pick_place candidate at {center} has no place distance (width_px)")
     place = (center[0] + action.width_px * math.cos(action.angle_rad),
@@ -101,7 +104,8 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
 
     def __init__(self, name: str, policy: GraspPolicy, k: int, oversample: int = 1,
                  validity: ActionValidity | None = None, validity_config: ActionValidityConfig | None = None,
-                 fallbacks: dict[str, tuple[str, ...]] | None = None, repeat_guard=None):
+                 fallbacks: dict[str, tuple[str, ...]] | None = None, repeat_guard=None,
+                 restore_config: RestoreConfig | None = None):
         """``validity`` filters the proposals; when None and ``validity_config`` is given, it is
         built in ``setup`` from the ``dual_arm`` the skills get (no dual_arm: no filtering)."""
         super().__init__(name=name)
@@ -112,6 +116,10 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         self.validity_config = validity_config
         self.fallbacks = fallbacks or {}
         self.repeat_guard = repeat_guard  # trees.config.RepeatGuardConfig or None
+        # Registration-based candidates rank first when the cell provides the flat template
+        # (setup(flat_template=...)); restore_config None switches them off.
+        self.restore_config = restore_config
+        self.restore: RestorePlanner | None = None
         self.bb = self.attach_blackboard_client(name=name)
         for key in (OBS_FRAME_KEY, OBS_MASK_KEY, OBS_KEYPOINTS_KEY, PRIMITIVE_KEY, REFUSED_KEY, ACTION_LOG_KEY,
                     OBS_COVERAGE_KEY):
@@ -124,6 +132,9 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
     def setup(self, **kwargs) -> None:
         if self.validity is None and self.validity_config is not None and kwargs.get("dual_arm") is not None:
             self.validity = ActionValidity.from_dual_arm(kwargs["dual_arm"], self.validity_config)
+        template = kwargs.get("flat_template")
+        if self.restore_config is not None and template is not None:
+            self.restore = RestorePlanner(template, self.restore_config)
 
     def update(self) -> Status:
         choice = self.bb.get(PRIMITIVE_KEY)
@@ -148,11 +159,13 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
 
     def _candidates_for(self, primitive: str):
         frame, mask = self.bb.get(OBS_FRAME_KEY), self.bb.get(OBS_MASK_KEY)
+        keypoints = self.bb.get(OBS_KEYPOINTS_KEY)
+        restored = [] if self.restore is None else self.restore.candidates(frame, mask, primitive, keypoints)
         try:
-            proposed = self.policy.candidates(frame, mask, primitive, keypoints=self.bb.get(OBS_KEYPOINTS_KEY),
-                                              k=self.k * self.oversample)
+            proposed = restored + self.policy.candidates(frame, mask, primitive, keypoints=keypoints,
+                                                         k=self.k * self.oversample)
         except FabricFoldError as e:
-            proposed = []
+            proposed = restored
             self.bb.set(FAILURE_REASON_KEY, f"{self.name}: {e}")
         wrong = [a.primitive for a in proposed if a.primitive != primitive]
         if wrong:

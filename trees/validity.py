@@ -111,6 +111,7 @@ class ActionValidity:
                                  width_px=None if action.width_px is None else float(action.width_px),
                                  wrist_rad=float(action.wrist_rad))
         pixels = line_grasp_pixels(params, mask, cfg.geometry)
+        target = None if action.target_px is None else np.asarray(action.target_px, dtype=float)
         for px in pixels:
             if not self._on_cloth(mask, px):
                 return ValidityVerdict(False, f"{action.primitive}: grasp pixel {np.round(px, 1).tolist()} is off "
@@ -119,6 +120,11 @@ class ActionValidity:
         which = assign_arms(points, self.bases_m)
         for arm, i in which.items():
             miss = self._ring_miss(arm, points[i], f"{action.primitive}: {arm} grasp")
+            if miss:
+                return ValidityVerdict(False, miss)
+        if target is not None:  # the dragged (second) grasp's arm must also reach where it goes
+            arm = next(a for a, i in which.items() if i == 1)
+            miss = self._ring_miss(arm, place_point_m(frame, target, 0.0), f"{action.primitive}: drag target")
             if miss:
                 return ValidityVerdict(False, miss)
         gap = float(np.linalg.norm(points[0, :2] - points[1, :2]))

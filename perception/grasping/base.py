@@ -21,6 +21,8 @@ class GraspAction:
     mask's extremes on that line" (DextAIRity).
     pick_place: pick at ``center_px``, place at ``center_px + width_px * (cos, sin)(angle_rad)``.
     ``wrist_rad`` is phi, the end-effector rotation about the base y axis.
+    ``target_px`` (pick_drag only): drag the second grasp to this pixel instead of away from the
+    mask centre (a part carried back to its registered place, ``perception.grasping.restore``).
     """
 
     primitive: str
@@ -29,10 +31,13 @@ class GraspAction:
     width_px: float | None
     wrist_rad: float = 0.0
     value: float = 0.0  # the policy's score (higher is better)
+    target_px: tuple[float, float] | None = None
 
     def __post_init__(self):
         if self.primitive not in PRIMITIVES:
             raise ValueError(f"unknown primitive {self.primitive!r}; known: {PRIMITIVES}")
+        if self.target_px is not None and self.primitive != "pick_drag":
+            raise ValueError(f"target_px is a pick_drag parameter, not {self.primitive}'s")
 
 
 class GraspPolicy(Protocol):
