@@ -36,6 +36,7 @@ class Calibration:
     flat_px: float
     d0_m: dict = field(default_factory=dict)  # side -> metres
     d0_source: str = "none"  # "flat capture", "garment model" or "none" (towel)
+    template_source: str = "none"  # where the flat template's keypoints came from
 
 
 @dataclass
@@ -46,6 +47,9 @@ class Cell:
     initial_state: dict
     ground_truth_coverage: Callable[[], float] | None = None
     judge_fold: Callable[[], object] | None = None  # -> executive.fold_judge.FoldVerdict (simulator truth)
+    # Writes the cloth's final node positions (simulator truth, for benchmarks.census) to a path;
+    # a real cell has none.
+    save_ground_truth: Callable[[object], None] | None = None
     close: Callable[[], None] = lambda: None
 
     def tree_config(self, config: TreeConfig, fabric: str) -> TreeConfig:
@@ -74,6 +78,22 @@ def _flat_d0(frame, mask, perception: PerceptionKit, world, tolerance: float = 0
         detail = ", ".join(f"{s} {measured[s]:.3f} m vs {modelled[s]:.3f} m" for s in ("left", "right"))
         return modelled, f"garment model (flat capture disagreed: {detail})"
     return measured, "flat capture"
+
+
+def _flat_template(frame, mask, perception: PerceptionKit, world, fabric: str):
+    """The flat capture's detected keypoints on the table; a keypoint the detector misses there
+    comes from the garment model (simulator geometry), and the source says so."""
+    from perception.registration import FlatTemplate, keypoints_on_table, mask_points_m
+
+    model = world.garment.keypoints
+    flat = world.flat_nodes_m()
+    kps = perception.detector.detect(frame, mask, fabric)
+    names = tuple(model)
+    seen = keypoints_on_table(kps, frame.camera, names)
+    points = {n: tuple(map(float, seen[n])) if n in seen else tuple(map(float, flat[model[n], :2])) for n in names}
+    missed = sorted(set(names) - set(seen))
+    return FlatTemplate(fabric, points, "flat capture" if not missed else f"flat capture, model for {missed}",
+                        outline_m=mask_points_m(mask, frame.camera))
 
 
 def build_sim_cell(request: CellRequest, perception: PerceptionKit) -> Cell:
@@ -107,6 +127,7 @@ def build_sim_cell(request: CellRequest, perception: PerceptionKit) -> Cell:
         flat_mask = perception.masker.mask(flat)
         coverage = CoverageEstimator.from_flat_mask(flat_mask)
         d0, source = _flat_d0(flat, flat_mask, perception, calib) if request.fabric == "tshirt" else ({}, "none")
+        template = _flat_template(flat, flat_mask, perception, calib, request.fabric)
     finally:
         calib.close()
     world = PybulletWorld(WorldConfig(garment=garment, gui=request.gui, arms=arms))
@@ -115,15 +136,20 @@ def build_sim_cell(request: CellRequest, perception: PerceptionKit) -> Cell:
         dual_arm = world.dual_arm
         ik = DlsIK(dual_arm)
         kwargs = {"backend": world, "ik": ik, "planner": TrajectoryPlanner(dual_arm, ik=ik), "dual_arm": dual_arm,
-                  "clearance": ClearanceChecker(dual_arm), "coverage": coverage}
+                  "clearance": ClearanceChecker(dual_arm), "coverage": coverage, "flat_template": template}
     except BaseException:
         world.close()
         raise
     return Cell(backend=world, setup_kwargs=kwargs,
-                calibration=Calibration(coverage.flat_px, d0, source),
+                calibration=Calibration(coverage.flat_px, d0, source, template.source),
                 initial_state={"name": state.name, "seed": state.seed, "mesh_coverage": state.coverage,
                                "from_cache": state.from_cache},
-                ground_truth_coverage=world.mesh_coverage, judge_fold=lambda: _judge(world), close=world.close)
+                ground_truth_coverage=world.mesh_coverage, judge_fold=lambda: _judge(world), save_ground_truth=lambda path: _save_nodes(world, path),
+                close=world.close)
+
+
+def _save_nodes(world, path) -> None:
+    np.savez_compressed(path, nodes_m=world.cloth_nodes_m(), flat_nodes_m=world.flat_nodes_m())
 
 
 def _judge(world):

@@ -95,6 +95,9 @@ def _run(options, perception, services, cell, setup_wall_s) -> int:
         plot_coverage(coverages, [r.success for r in rows], out / "coverage.png", config.unfold.policy.s1,
                       config.unfold.policy.s2)
         files["coverage_plot"] = "coverage.png"
+    if cell.save_ground_truth is not None and final_coverage is not None:
+        cell.save_ground_truth(out / "final_cloth.npz")
+        files["final_cloth"] = "final_cloth.npz"
     sequence_done = bool(storage.get(FOLDED_KEY, False))
     verdict = cell.judge_fold() if (sequence_done and cell.judge_fold is not None) else None
     # "Folded" needs the whole fold sequence to have run and, where the cell can judge the result

@@ -34,7 +34,7 @@ from trees.config import PrimitivePolicyConfig
 POLICIES = ("multi", "fling", "pp", "pd", "pp+pd")
 POLICY_LABELS = {"multi": "Multi-primitive (Eq. 3 + Eq. 4)", "fling": "Fling", "pp": "P&P", "pd": "P&D",
                  "pp+pd": "P&P+P&D"}
-INITS = ("crumpled", "mild", "tucked_sleeve", "flat", "half")
+INITS = ("crumpled", "mild", "tucked_sleeve", "flat", "half", "sleeve_over")
 EXIT_USAGE = 2
 
 
@@ -49,6 +49,7 @@ class TrialSpec:
     s1: float
     out_dir: Path
     keypoint_weights: Path | None = None  # the learned keypoint detector (None: the geometric heuristic)
+    no_restore: bool = False  # executive.run --no-restore: the outline policy's quasi-static candidates only
 
     @property
     def tree(self) -> str:
@@ -59,7 +60,8 @@ class TrialSpec:
                 "--max-actions", str(self.max_actions), "--policy", self.policy, "--s1", str(self.s1),
                 "--out", str(self.out_dir)] + (
                     ["--heuristic-keypoints"] if self.keypoint_weights is None
-                    else ["--keypoint-weights", str(self.keypoint_weights)])
+                    else ["--keypoint-weights", str(self.keypoint_weights)]) + (
+                    ["--no-restore"] if self.no_restore else [])
 
 
 def run_trial(spec: TrialSpec) -> dict:
@@ -273,6 +275,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="default runs/eval-<fabric>-<init>-<task>/")
     p.add_argument("--keypoint-weights", type=Path, default=None,
                    help="keypoint UNet weights for every trial (default: the shipped perception/weights/keypoints_unet.pt)")
+    p.add_argument("--no-restore", action="store_true",
+                   help="every trial without the registered-outline restore candidates (executive.run --no-restore)")
     p.add_argument("--heuristic-keypoints", action="store_true",
                    help="every trial uses the geometric keypoint heuristic (the baseline) instead of the UNet")
     return p
@@ -283,8 +287,8 @@ def _validate(a) -> list[str]:
     bad = [x for x in policies if x not in POLICIES]
     if bad or not policies:
         raise ConfigError(f"unknown policy {bad or a.policy!r}; known: {', '.join(POLICIES)}")
-    if a.init == "tucked_sleeve" and a.fabric != "tshirt":
-        raise ConfigError("--init tucked_sleeve needs --fabric tshirt")
+    if a.init in ("tucked_sleeve", "sleeve_over") and a.fabric != "tshirt":
+        raise ConfigError(f"--init {a.init} needs --fabric tshirt")
     PrimitivePolicyConfig(s1=a.s1)  # every trial would exit 2 on an S1 the policy rejects (e.g. S1 >= S2)
     for name in ("trials", "workers", "max_actions", "after"):
         if getattr(a, name) is not None and getattr(a, name) < 1:
@@ -355,7 +359,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: keypoint detector weights file {str(keypoint_weights)!r} does not exist", file=sys.stderr)
         return EXIT_USAGE
     specs = [TrialSpec(a.fabric, a.init, pol, seed, a.task, a.max_actions, a.s1,
-                       out / "trials" / pol.replace("+", "_") / f"seed-{seed}", keypoint_weights)
+                       out / "trials" / pol.replace("+", "_") / f"seed-{seed}", keypoint_weights, a.no_restore)
              for pol in policies for seed in seeds]
     try:
         config = trials_config(specs)

@@ -20,7 +20,7 @@ from trees.config import FABRICS, POLICY_MODES, PrimitivePolicyConfig, TreeConfi
 from trees.gate import PAPER_GATE
 from trees.registry import UnknownTree, default_fabric, known_trees
 
-INITS = ("crumpled", "mild", "tucked_sleeve", "flat", "half")
+INITS = ("crumpled", "mild", "tucked_sleeve", "flat", "half", "sleeve_over")
 
 
 class UsageError(ConfigError):
@@ -49,8 +49,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--s2", type=float, default=defaults.unfold.policy.s2, help="Eq. 3 threshold S2 / unfold gate")
     p.add_argument("--paper-gate", action="store_true",
                    help="the paper's unfold loop exactly: gate = coverage > S2 and keypoints seen (no towel "
-                        "flat bar of 0.9), no stall-escape fling, Eq. 4 drags whenever d_ss < d0 (no 10 %% "
-                        "tolerance) (all three are our additions, on by default)")
+                        "flat bar of 0.9), no stall-escape fling, no quasi-static override when the body lies "
+                        "registered in place, Eq. 4 drags whenever d_ss < d0 (no 10 %% tolerance) (all four "
+                        "are our additions, on by default)")
+    p.add_argument("--no-restore", action="store_true",
+                   help="quasi-static candidates from the mask outline only, without the ones that carry a "
+                        "misplaced part to its place on the registered flat template (the baseline)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<tree>-<UTC time>/)")
     p.add_argument("--gui", action="store_true", help="show the pybullet GUI")
     p.add_argument("--park", choices=("retract", "home"), default="retract",
@@ -88,8 +92,8 @@ def parse_options(argv: list[str] | None) -> RunOptions:
     if a.tree not in known_trees():
         raise UnknownTree(a.tree)
     fabric = a.fabric or default_fabric(a.tree)
-    if a.init == "tucked_sleeve" and fabric != "tshirt":
-        raise UsageError(f"--init tucked_sleeve needs a tshirt, not a {fabric}")
+    if a.init in ("tucked_sleeve", "sleeve_over") and fabric != "tshirt":
+        raise UsageError(f"--init {a.init} needs a tshirt, not a {fabric}")
     if a.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {a.seed}")
     if a.max_actions < 1:
@@ -100,6 +104,10 @@ def parse_options(argv: list[str] | None) -> RunOptions:
     if a.paper_gate:
         unfold = replace(unfold, flat_gate=PAPER_GATE, stall_escape=replace(unfold.stall_escape, enabled=False),
                          policy=replace(unfold.policy, drag_below_ratio=1.0))
+    if a.paper_gate:
+        unfold = replace(unfold, body_in_place=replace(unfold.body_in_place, enabled=False))
+    if a.no_restore:
+        unfold = replace(unfold, restore=None)
     config = replace(base, seed=a.seed, unfold=unfold)
     out = a.out or Path("runs") / f"{a.tree}-{datetime.now(timezone.utc):%Y%m%d-%H%M%S}"
     from executive.weights import keypoint_weights_option

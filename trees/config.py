@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass, field
 
 from kinematics.errors import ConfigError
+from perception.grasping.restore import RestoreConfig
 from perception.keypoints.base import KEYPOINT_NAMES
 from trees.gate import FlatGateConfig
 from trees.grasps import CandidateParamsConfig
@@ -138,6 +139,33 @@ class StallEscapeConfig:
 
 
 @dataclass(frozen=True)
+class BodyInPlaceConfig:
+    """Our addition to Eq. 3 (``trees.policy``): when the flat outline registered to the cloth
+    overlaps it with IoU >= ``min_outline_iou`` and an uncovered part of it is at least
+    ``min_part_area_m2`` (a sleeve or flap folded over, under or aside), the action is quasi-static
+    whatever the draw. A fling cannot put a sleeve back on a shirt whose body already lies flat: it
+    throws the body out of shape again, and below S1 Eq. 3 draws a fling with P = 0.99. Not after
+    ``max_restores_in_row`` quasi-static actions in a row that together gained less than
+    ``min_gain``, so a part the restores cannot move hands the choice back to Eq. 3."""
+
+    enabled: bool = True
+    min_outline_iou: float = 0.55
+    min_part_area_m2: float = 0.015
+    min_coverage: float = 0.45
+    max_restores_in_row: int = 3
+    min_gain: float = 0.03
+
+    def __post_init__(self):
+        if not isinstance(self.max_restores_in_row, int) or self.max_restores_in_row < 1:
+            raise ConfigError(f"BodyInPlaceConfig.max_restores_in_row must be a positive integer, "
+                              f"got {self.max_restores_in_row!r}")
+        _fraction("min_outline_iou", self.min_outline_iou)
+        if not (isinstance(self.min_part_area_m2, (int, float)) and math.isfinite(self.min_part_area_m2)
+                and self.min_part_area_m2 > 0):
+            raise ConfigError(f"BodyInPlaceConfig.min_part_area_m2 must be positive, got {self.min_part_area_m2!r}")
+
+
+@dataclass(frozen=True)
 class UnfoldConfig:
     policy: PrimitivePolicyConfig = field(default_factory=PrimitivePolicyConfig)
     max_actions: int = 20  # the paper's failure bound, for the whole episode (unfold + fold)
@@ -165,6 +193,10 @@ class UnfoldConfig:
     flat_gate: FlatGateConfig = field(default_factory=FlatGateConfig)
     # How candidates become skill parameters (an unfold pick & place lifts 0.05 m, not 0.18 m).
     candidate_params: CandidateParamsConfig = field(default_factory=CandidateParamsConfig)
+    # Quasi-static candidates that carry a misplaced part to its place on the registered flat
+    # template (perception.grasping.restore); None: the outline policy's candidates alone.
+    restore: RestoreConfig | None = field(default_factory=RestoreConfig)
+    body_in_place: BodyInPlaceConfig = field(default_factory=BodyInPlaceConfig)
 
     def __post_init__(self):
         for name in ("max_actions", "max_failures_in_row", "grasp_candidates", "candidate_oversample"):

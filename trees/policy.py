@@ -29,9 +29,11 @@ from py_trees.common import Access, Status
 from kinematics.camera import PinholeCamera
 from kinematics.errors import FabricFoldError, PerceptionError
 from perception.keypoints.base import KeypointSet
-from trees.config import PrimitivePolicyConfig, SameSidePair, StallEscapeConfig
+from perception.grasping.restore import RestoreConfig, RestorePlanner
+from perception.registration import misplacements
+from trees.config import BodyInPlaceConfig, PrimitivePolicyConfig, SameSidePair, StallEscapeConfig
 from trees.keys import (ACTION_LOG_KEY, FAILURE_REASON_KEY, OBS_COVERAGE_KEY, OBS_FRAME_KEY, OBS_KEYPOINTS_KEY,
-                        PRIMITIVE_KEY)
+                        OBS_MASK_KEY, PRIMITIVE_KEY)
 
 DYNAMIC = "fling"
 QUASI_STATIC = "quasi_static"
@@ -107,6 +109,9 @@ class PrimitiveChoice:
     fallback_from: str | None = None
     # a fling chosen because the quasi-static actions stalled (StallEscapeConfig), not drawn
     stall_escape: bool = False
+    # quasi-static although Eq. 3 drew a fling: the body lies on its registered place and a part
+    # does not (BodyInPlaceConfig)
+    body_in_place: bool = False
 
 
 def choose_primitive(coverage: float, keypoints: KeypointSet | None, camera: PinholeCamera | None,
@@ -150,20 +155,26 @@ class ChoosePrimitive(py_trees.behaviour.Behaviour):
     """Reads the observation, draws the primitive (Eq. 3/Eq. 4) and writes a PrimitiveChoice."""
 
     def __init__(self, name: str, pairs: tuple[SameSidePair, ...], rng: np.random.Generator,
-                 config: PrimitivePolicyConfig, stall_escape: StallEscapeConfig | None = None):
+                 config: PrimitivePolicyConfig, stall_escape: StallEscapeConfig | None = None,
+                 body_in_place: BodyInPlaceConfig | None = None, restore: RestoreConfig | None = None):
         super().__init__(name=name)
         self.pairs = pairs
         self.rng = rng
         self.config = config
         self.stall_escape = stall_escape or StallEscapeConfig(enabled=False)
+        self.body_in_place = body_in_place or BodyInPlaceConfig(enabled=False)
+        self.restore_config = restore
+        self.restore: RestorePlanner | None = None
         self.bb = self.attach_blackboard_client(name=name)
-        for key in (OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_FRAME_KEY, ACTION_LOG_KEY):
+        for key in (OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_FRAME_KEY, OBS_MASK_KEY, ACTION_LOG_KEY):
             self.bb.register_key(key, access=Access.READ)
         self.bb.register_key(PRIMITIVE_KEY, access=Access.WRITE)
         self.bb.register_key(FAILURE_REASON_KEY, access=Access.WRITE)
 
     def setup(self, **kwargs) -> None:
-        pass
+        template = kwargs.get("flat_template")
+        if self.restore_config is not None and template is not None:
+            self.restore = RestorePlanner(template, self.restore_config)
 
     def update(self) -> Status:
         try:
@@ -172,6 +183,11 @@ class ChoosePrimitive(py_trees.behaviour.Behaviour):
             choice = choose_primitive(coverage, keypoints, frame.camera, self.pairs, self.rng, self.config)
             if choice.primitive != DYNAMIC and self._stalled(coverage, keypoints):
                 choice = PrimitiveChoice(DYNAMIC, choice.coverage, choice.fling_probability, stall_escape=True)
+            elif choice.primitive == DYNAMIC and self._body_in_place(frame, coverage, keypoints):
+                measures = same_side_measures(keypoints, frame.camera, self.pairs) if self.pairs else ()
+                primitive, side = quasi_static_primitive(measures, self.config.drag_below_ratio)
+                choice = PrimitiveChoice(primitive, choice.coverage, choice.fling_probability,
+                                         None if side is None else side.side, measures, body_in_place=True)
         except (FabricFoldError, KeyError) as e:
             reason = f"{self.name}: {e}"
             self.bb.set(FAILURE_REASON_KEY, reason)
@@ -179,8 +195,22 @@ class ChoosePrimitive(py_trees.behaviour.Behaviour):
             return Status.FAILURE
         self.bb.set(PRIMITIVE_KEY, choice)
         self.feedback_message = f"{choice.primitive} (P(fling)={choice.fling_probability:.2f})" + (
-            ", quasi-static actions stalled" if choice.stall_escape else "")
+            ", quasi-static actions stalled" if choice.stall_escape else "") + (
+            ", body in place, a part is not" if choice.body_in_place else "")
         return Status.SUCCESS
+
+    def _body_in_place(self, frame, coverage: float, keypoints) -> bool:
+        cfg = self.body_in_place
+        if (not cfg.enabled or self.restore is None or self.config.mode != "multi" or coverage < cfg.min_coverage
+                or not self.bb.exists(OBS_MASK_KEY)):
+            return False
+        log = self.bb.get(ACTION_LOG_KEY) if self.bb.exists(ACTION_LOG_KEY) else ()
+        if stalled(log, coverage, StallEscapeConfig(window=cfg.max_restores_in_row, min_gain=cfg.min_gain)):
+            return False
+        reg = self.restore.outline(frame, self.bb.get(OBS_MASK_KEY))
+        if reg is None or reg.iou < cfg.min_outline_iou:
+            return False
+        return any(m.area_m2 >= cfg.min_part_area_m2 for m in misplacements(reg, self.restore.config.min_part_area_m2))
 
     def _stalled(self, coverage: float, keypoints) -> bool:
         cfg = self.stall_escape
