@@ -39,7 +39,7 @@ def point_triangle_distance_m(point_m: np.ndarray, corners_m: np.ndarray) -> np.
 
 def pinched_nodes(nodes_m: np.ndarray, triangles: np.ndarray, pinch_m: np.ndarray, radius_m: float,
                   min_nodes: int, rest_nodes_m: np.ndarray | None = None,
-                  max_rest_spread_m: float | None = None) -> list[int]:
+                  max_rest_spread_m: float | None = None, top_layer_tol_m: float | None = 0.003) -> list[int]:
     """Node indices caught by a gripper closing at ``pinch_m``: the nodes within ``radius_m``; when
     the region falls between nodes, the corners of the triangles passing within it; when that is
     fewer than ``min_nodes``, topped up with the nearest nodes within twice the radius (one node
@@ -49,7 +49,11 @@ def pinched_nodes(nodes_m: np.ndarray, triangles: np.ndarray, pinch_m: np.ndarra
     (the towel's 2.5 cm) the patch is just the nodes inside the region.
 
     With ``rest_nodes_m`` (the flat mesh) only the layer the fingers meet is caught: nodes whose
-    rest position lies within ``max_rest_spread_m`` of the nearest caught node's. Without
+    rest position lies within ``max_rest_spread_m`` of the first node's. Fingers closing from above
+    meet the top layer first, so the first node is the nearest of the caught nodes within
+    ``top_layer_tol_m`` of the highest one (None: the nearest caught node): a sleeve lying over the
+    body is taken, not the body under it, whose node may lie nearer the grasp point, which sits
+    below the seen surface by the grasp depth. Without
     self-collision the layers of a pile pass through each other, and a pinch region on a corner
     would also hold the layers under it, far from the corner on the cloth, so the lifted cloth
     would hang folded.
@@ -66,7 +70,11 @@ def pinched_nodes(nodes_m: np.ndarray, triangles: np.ndarray, pinch_m: np.ndarra
     same_layer = np.ones(len(nodes_m), bool)
     if rest_nodes_m is not None and max_rest_spread_m is not None:
         rest = np.asarray(rest_nodes_m, dtype=float)
-        first = min(caught, key=lambda i: dist[i])
+        pool = caught
+        if top_layer_tol_m is not None:
+            top = max(nodes_m[i, 2] for i in caught)
+            pool = [i for i in caught if nodes_m[i, 2] >= top - top_layer_tol_m]
+        first = min(pool, key=lambda i: dist[i])
         same_layer = np.linalg.norm(rest - rest[first], axis=1) <= max_rest_spread_m
         caught = {i for i in caught if same_layer[i]}
     if len(caught) < min_nodes:

@@ -37,7 +37,7 @@ from sim.garments import TShirtSpec, boundary_nodes
 from sim.proxy import ProxyGripper, move_together
 
 # Appended, never reordered: a state's index seeds its random stream.
-STATES = ("flat", "crumpled", "mild", "tucked_sleeve", "half")
+STATES = ("flat", "crumpled", "mild", "tucked_sleeve", "half", "sleeve_over")
 # Bumped (per garment kind) whenever that kind's generation changes, so stale cached states miss.
 # The random stream stays seeded by _RNG_STREAM so a change keeps the draws it does not touch.
 _GENERATOR_VERSION = MappingProxyType({"towel": 3, "tshirt": 5})
@@ -171,8 +171,11 @@ class GeneratedState:
     from_cache: bool
 
 
+_TSHIRT_ONLY = ("tucked_sleeve", "sleeve_over")
+
+
 def states_for(kind: str) -> tuple[str, ...]:
-    return STATES if kind == "tshirt" else tuple(s for s in STATES if s != "tucked_sleeve")
+    return STATES if kind == "tshirt" else tuple(s for s in STATES if s not in _TSHIRT_ONLY)
 
 
 def _rotate_about_centre(nodes: np.ndarray, yaw_rad: float, shift_xy) -> np.ndarray:
@@ -341,6 +344,26 @@ class StateGenerator:
         if self._tucked(world, sides) and (best is None or cov > best[0]):
             return cov, world.cloth_nodes_m()
         return best
+
+    def _sleeve_over(self, world, rng) -> None:
+        """A flat shirt with one sleeve folded over its body: the cuff carried low from where it
+        lies to 0.6-0.85 of the way to the body's centre (what a fling leaves when a sleeve is
+        thrown across the body)."""
+        self._flat(world, rng)
+        side = ("left", "right")[int(rng.integers(2))]
+        nodes, cuff, body_centre, _, _ = self._side(world, side)
+        shoulder = nodes[world.garment.keypoints[f"{side}_shoulder"]]
+        target = shoulder + (body_centre - shoulder) * rng.uniform(0.6, 0.85)
+        px = ProxyGripper(world)
+        try:
+            px.grab_node(cuff)
+            mid = (nodes[cuff] + target) / 2
+            move_together(world, [(px, [mid[0], mid[1], 0.10])], 0.5)
+            move_together(world, [(px, [target[0], target[1], 0.02])], 0.5)
+            px.release()
+        finally:
+            px.remove()
+        self._settle(world)
 
     @staticmethod
     def _side(world, side: str):
