@@ -76,6 +76,13 @@ class JointLimits:
         return cls._with_default_jerk([1.33] * 4 + [1.16] * 3, [4.94] * 4 + [9.5] * 3, jerk_rad_s3)
 
     @classmethod
+    def gen3_urdf(cls, jerk_rad_s3=None) -> "JointLimits":
+        """The Gen3's published joint speeds, from Kinova's URDF (kortex_description): 1.3963 rad/s
+        (J1-J4), 1.2218 rad/s (J5-J7), the same as this project's URDF; the URDF gives no
+        accelerations, so these are the MoveIt configuration's (4.94 / 9.5 rad/s^2)."""
+        return cls._with_default_jerk([1.3963] * 4 + [1.2218] * 3, [4.94] * 4 + [9.5] * 3, jerk_rad_s3)
+
+    @classmethod
     def kortex_conservative(cls, jerk_rad_s3=None) -> "JointLimits":
         """The Kortex driver's conservative defaults: 0.8727 rad/s, 1.0 / 10.0 rad/s^2."""
         return cls._with_default_jerk([0.8727] * 7, [1.0] * 4 + [10.0] * 3, jerk_rad_s3)

@@ -10,7 +10,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from kinematics.errors import ConfigError
+from kinematics.trajectory import JointLimits
 from skills.geometry import GraspGeometryConfig
+
+PARK_LIMITS = ("gen3_urdf", "planner")
 
 
 def _require_positive(cfg, *names: str) -> None:
@@ -28,9 +31,21 @@ class GraspMotionConfig:
     approach_height_m: float = 0.08  # pre-grasp this far above the grasp point, then straight down
     retreat_to_start: bool = True  # end where the skill began, out of the overhead camera's view
     settle_s: float = 1.0  # after the last release: let the cloth come to rest (ends early if settled)
+    # Joint limits of the two moves that neither hold nor touch cloth, the approach from where the
+    # skill began (the park pose) and the retreat back to it: "gen3_urdf", the Gen3's published
+    # speeds (``JointLimits.gen3_urdf``: Kinova's URDF, 1.3963 / 1.2218 rad/s, with MoveIt's
+    # accelerations), or "planner", the injected planner's own limits (MoveIt's "hard" 1.33 /
+    # 1.16 rad/s by default; a cell whose planner is deliberately slower should choose this).
+    park_limits: str = "gen3_urdf"
 
     def __post_init__(self):
         _require_positive(self, "approach_height_m", "settle_s")
+        if self.park_limits not in PARK_LIMITS:
+            raise ConfigError(f"GraspMotionConfig.park_limits must be one of {PARK_LIMITS}, got {self.park_limits!r}")
+
+    def park_joint_limits(self) -> JointLimits | None:
+        """The limits of the approach and the retreat; None: the injected planner's."""
+        return JointLimits.gen3_urdf() if self.park_limits == "gen3_urdf" else None
 
 
 @dataclass(frozen=True)

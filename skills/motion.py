@@ -11,6 +11,7 @@ import numpy as np
 
 from kinematics.errors import UnreachablePose
 from kinematics.pose import Pose, rot_y
+from kinematics.trajectory import JointLimits, TrajectoryPlanner
 from skills.backend import ARMS
 from skills.errors import ClearanceRefused
 
@@ -26,6 +27,7 @@ class MotionPlanner:
         self.ik = ik
         self.planner = planner
         self.clearance = clearance
+        self._planners: dict[JointLimits, TrajectoryPlanner] = {}
 
     # ---- kinematics -------------------------------------------------------------------------
     def solve(self, targets: ToolTargets, q_seed_rad: np.ndarray) -> np.ndarray:
@@ -69,14 +71,27 @@ class MotionPlanner:
         return max(float(np.linalg.norm(a[arm] - b[arm])) for arm in ARMS)
 
     # ---- trajectories -----------------------------------------------------------------------
-    def trajectory(self, q_start_rad: np.ndarray, waypoints: Sequence[np.ndarray]):
-        """A time-optimal trajectory from ``q_start_rad`` through ``waypoints``, clearance-checked.
+    def planner_with(self, limits: JointLimits | None):
+        """The injected planner with ``limits`` in place of its own (same IK, Cartesian settings and
+        start tolerance, and the same position-limit checks). None, or a planner without joint
+        limits to replace (the kinematic test fakes), gives the injected planner itself."""
+        if limits is None or getattr(self.planner, "limits", None) is None or limits == self.planner.limits:
+            return self.planner
+        if limits not in self._planners:
+            p = self.planner
+            self._planners[limits] = TrajectoryPlanner(self.dual_arm, limits=limits, ik=p.ik, cartesian=p.cartesian,
+                                                       start_tolerance_rad=p.start_tolerance_rad)
+        return self._planners[limits]
+
+    def trajectory(self, q_start_rad: np.ndarray, waypoints: Sequence[np.ndarray], limits: JointLimits | None = None):
+        """A time-optimal trajectory from ``q_start_rad`` through ``waypoints``, clearance-checked;
+        at ``limits`` (``planner_with``) when given, else at the injected planner's.
 
         Raises ``ClearanceRefused`` if the clearance check refuses it, ``TrajectoryRefused`` if the
         planner does (joint limits, an unreachable point on a tool line).
         """
         path = [np.asarray(q_start_rad, dtype=float)] + [np.asarray(w, dtype=float) for w in waypoints]
-        traj = self.planner.plan_waypoints(path)
+        traj = self.planner_with(limits).plan_waypoints(path)
         self.check_clearance(traj)
         return traj
 

@@ -94,3 +94,56 @@ def test_phase_durations_of_a_real_skill_add_up_to_its_duration():
     assert sum(t.duration_s for t in leaf.phase_times) == pytest.approx(res.duration_s, abs=1e-9)
     for a, b in zip(leaf.phase_times, leaf.phase_times[1:]):
         assert b.start_s == pytest.approx(a.end_s, abs=1e-9)
+
+
+def _within(traj, limits, dual_arm, dt=1e-3):
+    """Sampled position, velocity, acceleration and (finite-difference) jerk within ``limits``;
+    returns the peak |velocity| per joint."""
+    v14, a14, j14 = limits.as_arrays14()
+    s = [traj.sample(t) for t in np.arange(0.0, traj.duration_s + dt, dt)]
+    q, v, a = (np.array([getattr(x, f) for x in s]) for f in ("position_rad", "velocity_rad_s", "acceleration_rad_s2"))
+    assert np.all(q >= dual_arm.q_lower_rad - 1e-9) and np.all(q <= dual_arm.q_upper_rad + 1e-9)
+    assert np.all(np.abs(v) <= v14 * (1 + 1e-6)) and np.all(np.abs(a) <= a14 * (1 + 1e-6))
+    assert np.all(np.abs(np.diff(a, axis=0)) / dt <= j14 * 1.02)
+    return np.abs(v).max(axis=0)
+
+
+def test_park_moves_run_at_the_gen3_urdf_limits_and_within_them():
+    """The approach from the park pose and the retreat to it are planned at Kinova's URDF speeds
+    (faster than the planner's MoveIt "hard" limits, never past the URDF's); the moves near or with
+    the cloth keep the planner's limits."""
+    from kinematics.clearance import ClearanceChecker
+    from kinematics.dls import DlsIK
+    from kinematics.dual_arm import DualArm
+    from kinematics.trajectory import JointLimits, TrajectoryPlanner
+    from skills.approach import approach_and_grasp, release_and_retreat
+    from skills.config import GraspMotionConfig
+    from skills.motion import MotionPlanner
+    dual_arm = DualArm()
+    ik = DlsIK(dual_arm)
+    planner = TrajectoryPlanner(dual_arm, ik=ik)
+    motion = MotionPlanner(dual_arm, ik, planner, ClearanceChecker(dual_arm))
+    cfg = GraspMotionConfig()
+    grasps = {arm: dual_arm.grasp_pose(arm, xyz) for arm, xyz in (("left", (-0.2, -0.15, 0.01)),
+                                                                  ("right", (0.2, -0.15, 0.01)))}
+    q_park = dual_arm.q_retract_rad
+    got = approach_and_grasp(motion, q_park, grasps, cfg)
+    back = release_and_retreat(motion, got.q_end_rad, ("left", "right"), q_park, cfg)
+    moves = {p.label: p.trajectory for p in got.phases + back.phases if hasattr(p, "trajectory")}
+    urdf = JointLimits.gen3_urdf()
+    assert urdf.velocity_rad_s == (1.3963,) * 4 + (1.2218,) * 3
+    assert urdf.acceleration_rad_s2 == planner.limits.acceleration_rad_s2
+    for label in ("approach", "retreat"):
+        peak = _within(moves[label], urdf, dual_arm)
+        assert np.any(peak > np.tile(planner.limits.velocity_rad_s, 2) + 1e-3), label  # faster than before
+        slower = motion.trajectory(moves[label].start_position_rad, [moves[label].end_position_rad])
+        assert moves[label].duration_s < slower.duration_s
+    for label in ("descend", "lift clear"):
+        _within(moves[label], planner.limits, dual_arm)
+    # park_limits="planner": the approach as it was, at the planner's own limits
+    before = GraspMotionConfig(park_limits="planner")
+    assert before.park_joint_limits() is None
+    old = approach_and_grasp(motion, q_park, grasps, before).phases[0].trajectory
+    _within(old, planner.limits, dual_arm)
+    assert old.duration_s == pytest.approx(motion.trajectory(q_park, [moves["approach"].end_position_rad]).duration_s)
+    assert moves["approach"].duration_s < old.duration_s
