@@ -1,5 +1,6 @@
 """Cycle time in the pybullet dry-run: ``python -m benchmarks.cycle_time [--seeds 3] [--garments towel,tshirt]
-[--only fling,pick_place,pick_drag,fold] [--out docs/results/cycle-time]``.
+[--only fling,pick_place,pick_drag,fold] [--park-limits gen3_urdf|planner] [--before OLD/results.json]
+[--out docs/results/cycle-time]``.
 
 Runs each primitive on each garment over the first ``--seeds`` development seeds
 (``executive.seeds.development_seeds``) and prints, per primitive, where the robot's (simulated)
@@ -22,6 +23,10 @@ The trials, grasp points from the simulator's ground truth (this measures the sk
   onto their mirror partners, as ``benchmarks.skills.fold_trial``), T-shirt shoulders onto the
   waist (``trees.fold_plans.tshirt_shoulders_to_waist``'s fractions).
 
+``--park-limits`` sets ``GraspMotionConfig.park_limits`` (the approach's and the retreat's joint
+limits) for every skill, so that a before/after pair of records can come from the same tree;
+``--before`` puts an earlier record's figures and cloth digests beside this one's.
+
 Each run gets a fresh world. A run's record includes a digest of the cloth's final node positions,
 so two records of the same command say whether a change left the cloth's outcome unchanged.
 """
@@ -31,6 +36,7 @@ import argparse
 import hashlib
 import json
 import subprocess
+import sys
 import time
 from collections import defaultdict
 from dataclasses import asdict, dataclass
@@ -43,6 +49,7 @@ from py_trees.common import Status
 from benchmarks import skills as bench
 from executive.seeds import development_seeds, split_of, split_of_all
 from sim.states import InitialStates
+from skills.config import PARK_LIMITS
 
 PRIMITIVES = ("fling", "pick_place", "pick_drag", "fold")
 GARMENTS = ("towel", "tshirt")
@@ -161,7 +168,16 @@ def _set_params(key: str, params) -> None:
     py_trees.blackboard.Blackboard.set(key, params)
 
 
-def _fling_leaves(rig, garment: str, seed: int):
+def _config(primitive: str, park_limits: str):
+    """The primitive's default config with ``GraspMotionConfig.park_limits`` set."""
+    from dataclasses import replace
+
+    from skills.config import FlingConfig, FoldConfig, PickDragConfig, PickPlaceConfig
+    cfg = {"fling": FlingConfig, "pick_place": PickPlaceConfig, "pick_drag": PickDragConfig, "fold": FoldConfig}[primitive]()
+    return replace(cfg, grasp=replace(cfg.grasp, park_limits=park_limits))
+
+
+def _fling_leaves(rig, garment: str, seed: int, park_limits: str):
     """Yield (leaf) per corner pair to try; the caller stops at the first that moved or succeeded."""
     from skills.fling import Fling
     w = rig.world
@@ -175,10 +191,10 @@ def _fling_leaves(rig, garment: str, seed: int):
     for a, b in pairs:
         bench.observe(w)
         _set_params("/params/fling", bench.line_params(w, points[a], points[b]))
-        yield Fling("fling", "/params/fling")
+        yield Fling("fling", "/params/fling", _config("fling", park_limits))
 
 
-def _pick_place_leaf(rig, garment: str, seed: int):
+def _pick_place_leaf(rig, garment: str, seed: int, park_limits: str):
     from skills.params import PickPlaceParams
     from skills.pick_place import PickPlace
     w = rig.world
@@ -191,10 +207,10 @@ def _pick_place_leaf(rig, garment: str, seed: int):
     target[2] = 0.0
     bench.observe(w)
     _set_params("/params/pp", PickPlaceParams(bench.pixel_of(w, start), bench.pixel_of(w, target)))
-    return PickPlace("pick_place", "/params/pp")
+    return PickPlace("pick_place", "/params/pp", _config("pick_place", park_limits))
 
 
-def _pick_drag_leaf(rig, garment: str, seed: int):
+def _pick_drag_leaf(rig, garment: str, seed: int, park_limits: str):
     from skills.geometry import mask_centroid_px
     from skills.pick_drag import PickDrag
     w = rig.world
@@ -205,10 +221,10 @@ def _pick_drag_leaf(rig, garment: str, seed: int):
     names = ("corner1", "corner2", "corner3", "corner4") if garment == "towel" else ("left_sleeve", "right_sleeve")
     drag = w.keypoint_positions_m()[names[int(rng.integers(len(names)))]]
     _set_params("/params/pd", bench.line_params(w, centre, drag))
-    return PickDrag("pick_drag", "/params/pd")
+    return PickDrag("pick_drag", "/params/pd", _config("pick_drag", park_limits))
 
 
-def _fold_leaf(rig, garment: str, seed: int):
+def _fold_leaf(rig, garment: str, seed: int, park_limits: str):
     from skills.fold import Fold
     from skills.params import FoldParams
     w = rig.world
@@ -234,19 +250,20 @@ def _fold_leaf(rig, garment: str, seed: int):
     bench.observe(w)
     _set_params("/params/fold", FoldParams(tuple(bench.pixel_of(w, p) for p in picks),
                                            tuple(bench.pixel_of(w, p) for p in places)))
-    return Fold("fold", "/params/fold")
+    return Fold("fold", "/params/fold", _config("fold", park_limits))
 
 
-def run_trial(primitive: str, garment: str, seed: int) -> RunRecord:
-    """One primitive on one garment and seed, in a fresh world."""
+def run_trial(primitive: str, garment: str, seed: int, park_limits: str = "gen3_urdf") -> RunRecord:
+    """One primitive on one garment and seed, in a fresh world; ``park_limits`` as
+    ``GraspMotionConfig.park_limits``."""
     rig = bench.make_rig(garment)
     try:
         meter = WorldMeter(rig.world)
         if primitive == "fling":
-            leaves = _fling_leaves(rig, garment, seed)
+            leaves = _fling_leaves(rig, garment, seed, park_limits)
         else:
             builder = {"pick_place": _pick_place_leaf, "pick_drag": _pick_drag_leaf, "fold": _fold_leaf}[primitive]
-            leaves = iter([builder(rig, garment, seed)])
+            leaves = iter([builder(rig, garment, seed, park_limits)])
         q0 = rig.world.joint_positions_rad()
         for leaf in leaves:
             meter.reset()  # the state restore and the observation before the skill are not its time
@@ -348,9 +365,18 @@ def table_rows(runs) -> dict[str, dict]:
     return {name: {"now": value, "goal": GOALS[name]} for name, value in now.items() if value is not None}
 
 
-def build_record(runs, meta: dict) -> dict:
+def build_record(runs, meta: dict, before: dict | None = None) -> dict:
+    """The JSON record; ``before`` (an earlier record of the same command) is kept in short: its
+    commit, rows, phase breakdown and runs, for the comparison in ``render_markdown``."""
+    extra = {}
+    if before is not None:
+        extra["before"] = {"commit": before["meta"]["commit"], "label": before["meta"].get("label", ""),
+                           "rows": before["rows"], "phases": before["phases"],
+                           "runs": [{k: r[k] for k in ("primitive", "garment", "seed", "status", "robot_s",
+                                                       "coverage_after", "cloth_digest")} for r in before["runs"]]}
     return {
         "meta": meta,
+        **extra,
         "rows": table_rows(runs),
         "phases": phase_breakdown(runs),
         "speed": {"all": kind_totals(runs),
@@ -366,24 +392,35 @@ def _f(v, fmt="{:.2f}") -> str:
 
 def render_markdown(record: dict) -> str:
     meta = record["meta"]
+    before = record.get("before")
     lines = [f"## Cycle time in the dry-run ({meta['seed_split']} seeds {', '.join(map(str, meta['seeds']))}; "
-             f"{', '.join(meta['garments'])})", "",
-             "| measure | now | goal |", "|---|---|---|"]
+             f"{', '.join(meta['garments'])})", ""]
+    if before:
+        lines += [f"Before: the same command at commit `{before['commit']}` ({before['label']}).", "",
+                  "| measure | before | now | goal |", "|---|---|---|---|"]
+    else:
+        lines += ["| measure | now | goal |", "|---|---|---|"]
     for name, row in record["rows"].items():
         op = ">=" if "real-time" in name else "<="
-        lines.append(f"| {name} | {_f(row['now'])} | {op} {_f(row['goal'], '{:g}')} |")
+        was = f" {_f(before['rows'].get(name, {}).get('now'))} |" if before else ""
+        lines.append(f"| {name} |{was} {_f(row['now'])} | {op} {_f(row['goal'], '{:g}')} |")
     lines += ["", "Robot seconds are the skill results' `duration_s` (simulated). The real-time factor is simulated "
               "seconds per wall second over this benchmark's skill runs (planning and camera renders included, "
               "no perception, no observation between actions): not the whole episode of the issue's table.", ""]
     for primitive, b in record["phases"].items():
+        was = before["phases"].get(primitive) if before else None
         lines.append(f"### {TITLES.get(primitive, primitive)}: median {_f(b['median_s'])} s, mean {_f(b['mean_s'])} s "
-                     f"({b['ok']} of {b['runs']} runs succeeded)")
-        lines += ["", "| phase | kind | mean s | median s | share of mean |", "|---|---|---|---|---|"]
+                     f"({b['ok']} of {b['runs']} runs succeeded)"
+                     + (f"; before: median {_f(was['median_s'])} s, mean {_f(was['mean_s'])} s" if was else ""))
+        lines += ["", "| phase | kind | mean s | median s | share of mean |" + (" mean s before |" if was else ""),
+                  "|---|---|---|---|---|" + ("---|" if was else "")]
         for label, ph in b["phases"].items():
             if ph["kind"] == INSTANT:
                 continue
             share = ph["mean_s"] / b["mean_s"] if b["mean_s"] else None
-            lines.append(f"| {label} | {ph['kind']} | {_f(ph['mean_s'])} | {_f(ph['median_s'])} | {_f(share, '{:.0%}')} |")
+            old_s = f" {_f(was['phases'].get(label, {}).get('mean_s'))} |" if was else ""
+            lines.append(f"| {label} | {ph['kind']} | {_f(ph['mean_s'])} | {_f(ph['median_s'])} | "
+                         f"{_f(share, '{:.0%}')} |{old_s}")
         instant = [label for label, ph in b["phases"].items() if ph["kind"] == INSTANT]
         if instant:
             lines.append(f"\nInstant in the dry-run (0 s): {', '.join(instant)}.")
@@ -401,6 +438,11 @@ def render_markdown(record: dict) -> str:
     render_s = sum(r["render_wall_s"] for r in record["runs"])
     steps_s = sum(ph["wall_s"] for r in record["runs"] for ph in r["phases"])
     leaf_s = sum(r["wall_s"] for r in record["runs"])
+    if before:
+        digests = {(r["primitive"], r["garment"], r["seed"]): r["cloth_digest"] for r in before["runs"]}
+        same = [r for r in record["runs"] if digests.get((r["primitive"], r["garment"], r["seed"])) == r["cloth_digest"]]
+        lines += ["", f"Cloth outcome against before: {len(same)} of {len(record['runs'])} runs end with the cloth's "
+                  f"nodes bit for bit as before (same digest)."]
     lines += ["", f"Leaf wall time {leaf_s:.1f} s: control periods {steps_s:.1f} s, camera renders {render_s:.1f} s "
               f"({renders} frames, all asked for by a skill), planning and the rest {leaf_s - steps_s - render_s:.1f} s.",
               "", "### Runs", "", "| primitive | garment | seed | status | robot s | wall s | coverage after | cloth digest |",
@@ -431,7 +473,14 @@ def main(argv=None) -> dict:
     ap.add_argument("--only", default=",".join(PRIMITIVES), help="comma-separated primitives")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="folder for results.json and results.md")
     ap.add_argument("--no-write", action="store_true", help="print only")
+    ap.add_argument("--before", type=Path, default=None,
+                    help="an earlier results.json of the same command, to compare with (rows, phases, cloth digests)")
+    ap.add_argument("--park-limits", choices=PARK_LIMITS, default="gen3_urdf",
+                    help="joint limits of the approach and the retreat (GraspMotionConfig.park_limits)")
+    ap.add_argument("--label", default="", help="a few words on what this run measures (kept in meta)")
     args = ap.parse_args(argv)
+    before = json.loads(args.before.read_text()) if args.before else None
+    commit, dirty = _git("rev-parse", "HEAD"), bool(_git("status", "--porcelain", "--untracked-files=no"))
     seeds = development_seeds(args.seeds) if args.first_seed is None else development_seeds(args.seeds, args.first_seed)
     garments = [g for g in args.garments.split(",") if g]
     primitives = [p for p in args.only.split(",") if p]
@@ -444,16 +493,16 @@ def main(argv=None) -> dict:
     for primitive in primitives:
         for garment in garments:
             for seed in seeds:
-                r = run_trial(primitive, garment, seed)
+                r = run_trial(primitive, garment, seed, args.park_limits)
                 runs.append(r)
                 print(f"{primitive} {garment} seed {seed}: {r.status} {r.reason} robot {r.robot_s:.2f} s, "
                       f"wall {r.wall_s:.1f} s, coverage {r.coverage_after:.3f}, cloth {r.cloth_digest}", flush=True)
-    argv_text = " ".join(argv) if argv is not None else " ".join(__import__("sys").argv[1:])
+    argv_text = " ".join(argv) if argv is not None else " ".join(sys.argv[1:])
     meta = {"command": f"python -m benchmarks.cycle_time {argv_text}".strip(),
-            "commit": _git("rev-parse", "HEAD"), "dirty": bool(_git("status", "--porcelain", "--untracked-files=no")),
+            "commit": commit, "dirty": dirty, "label": args.label, "park_limits": args.park_limits,
             "seeds": seeds, "seed_split": split_of_all(seeds), "seed_splits": {str(s): split_of(s) for s in seeds},
             "garments": garments, "primitives": primitives, "wall_s": time.perf_counter() - w0}
-    record = build_record(runs, meta)
+    record = build_record(runs, meta, before)
     text = render_markdown(record)
     print("\n" + text)
     if not args.no_write:
