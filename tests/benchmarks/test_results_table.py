@@ -102,6 +102,13 @@ def test_rerun_is_byte_identical_and_check_tells_stale_from_current(tmp_path):
     assert rt.main(["--results", str(res), "--readme", str(readme), "--check"]) == rt.EXIT_STALE
 
 
+def test_a_skipped_folder_has_no_row(tmp_path):
+    res, readme = _tree(tmp_path)
+    rt.main(["--results", str(res), "--readme", str(readme), "--skip", "old-sweep", "--skip", "runs-list"])
+    names = [r.split("]")[0][3:] for r in _rows(readme.read_text())]
+    assert names == ["census-tshirt", "towel-crumpled-fold-eval", "tshirt-something-ab"]
+
+
 def test_missing_markers_or_folder_is_a_usage_error(tmp_path):
     res, readme = _tree(tmp_path)
     readme.write_text("# no block here\n")
