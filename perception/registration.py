@@ -193,6 +193,21 @@ def mask_points_m(mask: np.ndarray, camera: PinholeCamera, stride_px: int = 2, t
     return camera.pixel_ray_to_plane(uv, table_z_m)[:, :2] if len(uv) else np.zeros((0, 2))
 
 
+def mask_heights_m(mask: np.ndarray, depth_m: np.ndarray, camera: PinholeCamera, stride_px: int = 2,
+                   table_z_m: float = 0.0) -> np.ndarray:
+    """The cloth's height above the table at the pixels ``mask_points_m`` returns, same order."""
+    vs, us = np.nonzero(np.asarray(mask, bool)[::stride_px, ::stride_px])
+    uv = np.stack([us * stride_px, vs * stride_px], axis=1).astype(float)
+    if not len(uv):
+        return np.zeros(0)
+    d = np.asarray(depth_m, float)[vs * stride_px, us * stride_px]
+    ok = np.isfinite(d) & (d > 0)
+    out = np.zeros(len(uv))
+    if ok.any():
+        out[ok] = camera.deproject(uv[ok], d[ok])[:, 2] - table_z_m
+    return out
+
+
 @dataclass(frozen=True)
 class OutlineRegistration:
     """The flat outline placed on the table now: ``world = R @ (p - c) + c + t`` (c its centroid,
@@ -206,6 +221,7 @@ class OutlineRegistration:
     grid: OutlineGrid
     placed: np.ndarray  # bool raster of the placed flat outline
     seen: np.ndarray  # bool raster of the cloth now
+    height: np.ndarray | None = None  # highest cloth height per cell (m above the table), if given
 
     def apply(self, points_m: np.ndarray) -> np.ndarray:
         return (np.atleast_2d(points_m) - self.centroid_m) @ self.rotation.T + self.centroid_m + self.translation_m
@@ -232,7 +248,7 @@ def _edge(img: np.ndarray) -> np.ndarray:
 
 def register_outline(flat_points_m: np.ndarray, now_points_m: np.ndarray, cell_m: float = 0.01,
                      angle_step_deg: float = 5.0, allow_mirror: bool = True,
-                     edge_weight: float = 2.0) -> OutlineRegistration | None:
+                     edge_weight: float = 2.0, now_heights_m: np.ndarray | None = None) -> OutlineRegistration | None:
     """The rigid placement of the flat outline that best explains the cloth now: the most overlap,
     plus ``edge_weight`` per cell of the cloth's edge lying on the outline's edge (within a cell).
 
@@ -290,7 +306,13 @@ def register_outline(flat_points_m: np.ndarray, now_points_m: np.ndarray, cell_m
     placed = _filled(grid.raster((flat - c) @ r.T + c + t))
     inter = float(np.sum(placed & seen))
     iou = inter / max(float(np.sum(placed | seen)), 1.0)
-    return OutlineRegistration(r, t, c, m, iou, grid, placed, seen)
+    height = None
+    if now_heights_m is not None:
+        height = np.zeros(grid.shape)
+        rc = grid.cells(now)
+        ok = (rc[:, 0] >= 0) & (rc[:, 0] < n) & (rc[:, 1] >= 0) & (rc[:, 1] < n)
+        np.maximum.at(height, (rc[ok, 0], rc[ok, 1]), np.asarray(now_heights_m, float)[ok])
+    return OutlineRegistration(r, t, c, m, iou, grid, placed, seen, height)
 
 
 @dataclass(frozen=True)
@@ -300,7 +322,25 @@ class Misplacement:
     pick_m: np.ndarray  # where the displaced part lies now (on the cloth)
     target_m: np.ndarray  # where it belongs
     area_m2: float  # the outline area it leaves uncovered
-    kind: str  # "flap" (folded over or under, found by reflection) or "moved" (lying elsewhere)
+    # "flap" (folded flat over or under: found by reflection), "bunched" (rolled up along the
+    # edge it shares with the cloth) or "moved" (lying elsewhere, beside the outline)
+    kind: str
+
+
+def _edge_height(reg: OutlineRegistration, edge: np.ndarray, d_t: float, normal: np.ndarray) -> float:
+    """Median of the highest cloth within 3 cm inside the fold edge (the cloth side, away from
+    the uncovered part), over the edge's cells."""
+    side = -np.sign(d_t) * normal
+    hs = []
+    for rc in edge:
+        p = reg.grid.centres_m(rc[None])[0]
+        best = 0.0
+        for k in range(1, 4):
+            q = reg.grid.cells((p + side * k * reg.grid.cell_m)[None])[0]
+            if 0 <= q[0] < reg.grid.shape[0] and 0 <= q[1] < reg.grid.shape[1]:
+                best = max(best, float(reg.height[q[0], q[1]]))
+        hs.append(best)
+    return float(np.median(hs)) if hs else 0.0
 
 
 def _components(img: np.ndarray, min_cells: int) -> list[np.ndarray]:
@@ -315,13 +355,16 @@ def _components(img: np.ndarray, min_cells: int) -> list[np.ndarray]:
     return out
 
 
-def misplacements(reg: OutlineRegistration, min_area_m2: float = 0.006, open_cells: int = 1) -> list[Misplacement]:
+def misplacements(reg: OutlineRegistration, min_area_m2: float = 0.006, open_cells: int = 1,
+                  far_edge_fraction: float = 0.8, bunched_height_m: float = 0.012) -> list[Misplacement]:
     """The outline's uncovered parts, largest first, each with the cloth that belongs there.
 
     An uncovered part next to cloth lying outside the outline (a sleeve pointing the wrong way)
     is "moved": the far end of that cloth goes to the far end of the uncovered part. Otherwise it
     is a "flap", folded over or under along the edge it shares with the cloth: its far point
-    reflected across that edge is where the flap's tip lies now."""
+    reflected across that edge is where the flap's tip lies now. Where the cloth along that edge
+    stands higher than ``bunched_height_m`` (heights given to ``register_outline``), the part is
+    not folded flat but bunched or rolled up along the edge ("bunched"): its tip is at the edge."""
     import cv2
 
     k = np.ones((2 * open_cells + 1, 2 * open_cells + 1), np.uint8)
@@ -356,8 +399,17 @@ def misplacements(reg: OutlineRegistration, min_area_m2: float = 0.006, open_cel
         d_line, p_line = np.array([vx, vy], float), np.array([x0, y0], float)
         normal = np.array([-d_line[1], d_line[0]])
         dist = (pts - p_line) @ normal
-        i = int(np.argmax(np.abs(dist)))
-        target = pts[i]
-        pick = target - 2 * dist[i] * normal
+        # The flap's free edge: the uncovered cells farthest from the fold, by their centre (a
+        # corner alone pulls a strand out of a sleeve and leaves the rest rolled).
+        far = np.abs(dist) >= far_edge_fraction * np.max(np.abs(dist))
+        target = pts[far].mean(0)
+        d_t = float((target - p_line) @ normal)
+        if reg.height is not None and _edge_height(reg, edge, d_t, normal) > bunched_height_m:
+            # the cloth nearest the target along the edge, just inside it
+            e_all = reg.grid.centres_m(edge)
+            foot = e_all[int(np.argmin(np.linalg.norm(e_all - (target - d_t * normal), axis=1)))]
+            out.append(Misplacement(foot - np.sign(d_t) * 0.02 * normal, target, area, "bunched"))
+            continue
+        pick = target - 2 * d_t * normal
         out.append(Misplacement(pick, target, area, "flap"))
     return sorted(out, key=lambda m: -m.area_m2)

@@ -57,7 +57,7 @@ def to_skill_params(action: GraspAction, config: CandidateParamsConfig | None = 
         raise GraspConversionError(f"pick_place candidate at {center} has no place distance (width_px)")
     place = (center[0] + action.width_px * math.cos(action.angle_rad),
              center[1] + action.width_px * math.sin(action.angle_rad))
-    lift = None if config is None else config.pick_place_lift_m
+    lift = action.lift_m if action.lift_m is not None else (None if config is None else config.pick_place_lift_m)
     return PickPlaceParams(pick_px=center, place_px=place, wrist_rad=float(action.wrist_rad), lift_m=lift)
 
 

@@ -20,7 +20,7 @@ coverage is below S2).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import py_trees
@@ -112,6 +112,9 @@ class PrimitiveChoice:
     # quasi-static although Eq. 3 drew a fling: the body lies on its registered place and a part
     # does not (BodyInPlaceConfig)
     body_in_place: bool = False
+    # pick & drag although Eq. 4 said pick & place: the part to restore lies over or under the body,
+    # so the other arm pins the body while it is pulled out (perception.grasping.restore)
+    restore_drag: bool = False
 
 
 def choose_primitive(coverage: float, keypoints: KeypointSet | None, camera: PinholeCamera | None,
@@ -188,6 +191,8 @@ class ChoosePrimitive(py_trees.behaviour.Behaviour):
                 primitive, side = quasi_static_primitive(measures, self.config.drag_below_ratio)
                 choice = PrimitiveChoice(primitive, choice.coverage, choice.fling_probability,
                                          None if side is None else side.side, measures, body_in_place=True)
+            if choice.primitive == "pick_place" and self._flap_first(frame, keypoints):
+                choice = replace(choice, primitive="pick_drag", restore_drag=True)
         except (FabricFoldError, KeyError) as e:
             reason = f"{self.name}: {e}"
             self.bb.set(FAILURE_REASON_KEY, reason)
@@ -196,8 +201,17 @@ class ChoosePrimitive(py_trees.behaviour.Behaviour):
         self.bb.set(PRIMITIVE_KEY, choice)
         self.feedback_message = f"{choice.primitive} (P(fling)={choice.fling_probability:.2f})" + (
             ", quasi-static actions stalled" if choice.stall_escape else "") + (
-            ", body in place, a part is not" if choice.body_in_place else "")
+            ", body in place, a part is not" if choice.body_in_place else "") + (
+            ", dragged: the part lies over or under the body" if choice.restore_drag else "")
         return Status.SUCCESS
+
+    def _flap_first(self, frame, keypoints) -> bool:
+        """Whether the restore's best part lies over, under or bunched against other cloth: pulled
+        alone, it drags the body after it (a shirt slid 0.1 m with its rolled shoulders)."""
+        if self.restore is None or self.config.mode != "multi" or not self.bb.exists(OBS_MASK_KEY):
+            return False
+        targets = self.restore.targets(frame, self.bb.get(OBS_MASK_KEY), keypoints)
+        return bool(targets) and targets[0].kind in ("flap", "bunched")
 
     def _body_in_place(self, frame, coverage: float, keypoints) -> bool:
         cfg = self.body_in_place

@@ -23,6 +23,8 @@ class GraspAction:
     ``wrist_rad`` is phi, the end-effector rotation about the base y axis.
     ``target_px`` (pick_drag only): drag the second grasp to this pixel instead of away from the
     mask centre (a part carried back to its registered place, ``perception.grasping.restore``).
+    ``lift_m`` (pick_place only): how high the part is carried, when the candidate knows better
+    than the caller's default (a flap turned back over its fold rises with its width).
     """
 
     primitive: str
@@ -32,10 +34,13 @@ class GraspAction:
     wrist_rad: float = 0.0
     value: float = 0.0  # the policy's score (higher is better)
     target_px: tuple[float, float] | None = None
+    lift_m: float | None = None  # pick_place only: carry this high (None: the caller's default)
 
     def __post_init__(self):
         if self.primitive not in PRIMITIVES:
             raise ValueError(f"unknown primitive {self.primitive!r}; known: {PRIMITIVES}")
+        if self.lift_m is not None and self.primitive != "pick_place":
+            raise ValueError(f"lift_m is a pick_place parameter, not {self.primitive}'s")
         if self.target_px is not None and self.primitive != "pick_drag":
             raise ValueError(f"target_px is a pick_drag parameter, not {self.primitive}'s")
 

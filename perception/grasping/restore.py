@@ -20,6 +20,7 @@ primitive class; these candidates rank before the outline policy's.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -27,7 +28,7 @@ from kinematics.camera import RGBDFrame
 from kinematics.errors import ConfigError
 from perception.grasping.base import GraspAction
 from perception.keypoints.base import KeypointSet
-from perception.registration import (FlatTemplate, OutlineRegistration, PartOffset, mask_points_m, misplacements,
+from perception.registration import (FlatTemplate, OutlineRegistration, PartOffset, mask_heights_m, mask_points_m, misplacements,
                                      part_offsets, register, register_outline)
 
 # The parts a restore may move, per fabric, each with the shoulder it hangs from (None: a body part).
@@ -65,6 +66,11 @@ class RestoreConfig:
     # an arm base): each part is also offered carried this fraction of the way, best first, and
     # the caller's validity check keeps the first one the arms reach.
     pull_fractions: tuple[float, ...] = (1.0, 0.85, 0.7, 0.55)
+    # A pick & place restore carries the part lift_fraction * its carry distance high (clipped to
+    # lift_range_m), so a flap turns back over its fold like a page instead of being dragged
+    # flat across the cloth under it; None: the caller's default lift.
+    lift_fraction: float | None = 0.5
+    lift_range_m: tuple[float, float] = (0.05, 0.15)
 
     def __post_init__(self):
         for n in ("min_offset_m", "min_body_offset_m", "min_hold_separation_px", "max_residual_m",
@@ -109,6 +115,19 @@ def _point_segment_px(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(a + t * ab - p))
 
 
+@dataclass(frozen=True)
+class RestoreTarget:
+    """One misplaced part: where it lies, where it belongs (pixels), how much it matters, and
+    whether it lies over or under other cloth ("flap") or beside it ("moved")."""
+
+    pick_px: np.ndarray
+    target_px: np.ndarray
+    value: float
+    kind: str
+    to_px: Callable  # template metres -> pixels now, by the registration that found the part
+    part: PartOffset | None = None  # the keypoint, for keypoint-registered parts
+
+
 class RestorePlanner:
     """Registration-based candidates for pick & place and pick & drag (see the module docstring)."""
 
@@ -117,6 +136,7 @@ class RestorePlanner:
     def __init__(self, template: FlatTemplate, config: RestoreConfig | None = None):
         self.template = template
         self.config = config or RestoreConfig()
+        self._outline_cache = None  # (frame and mask key, registration): one registration per observation
 
     def misplaced(self, frame: RGBDFrame, keypoints: KeypointSet | None) -> list[PartOffset]:
         """The movable detected parts that lie off their registered place, most misplaced first."""
@@ -142,12 +162,18 @@ class RestorePlanner:
         the overlap is below ``min_outline_iou``)."""
         if self.template.outline_m is None:
             return None
-        reg = register_outline(self.template.outline_m, mask_points_m(mask, frame.camera),
-                               allow_mirror=self.template.fabric != "towel")
+        mask = np.asarray(mask, dtype=bool)
+        key = (id(frame), mask.shape, hash(np.packbits(mask).tobytes()))
+        if self._outline_cache is None or self._outline_cache[0] != key:
+            reg = register_outline(self.template.outline_m, mask_points_m(mask, frame.camera),
+                                   allow_mirror=self.template.fabric != "towel",
+                                   now_heights_m=mask_heights_m(mask, frame.depth_m, frame.camera))
+            self._outline_cache = (key, reg)
+        reg = self._outline_cache[1]
         return reg if reg is not None and reg.iou >= self.config.min_outline_iou else None
 
-    def targets(self, frame: RGBDFrame, mask: np.ndarray, keypoints: KeypointSet | None):
-        """(pick px, target px, value, template->pixel map) per misplaced part, best first."""
+    def targets(self, frame: RGBDFrame, mask: np.ndarray, keypoints: KeypointSet | None) -> list[RestoreTarget]:
+        """Every misplaced part found, best first."""
         cam = frame.camera
         out = []
 
@@ -159,15 +185,16 @@ class RestorePlanner:
             def outline_map(p_m, reg=reg):
                 return to_px(reg.apply(np.asarray(p_m, float))[0])
             for m in misplacements(reg, self.config.min_part_area_m2):
-                out.append((to_px(m.pick_m), to_px(m.target_m), _VALUE_OUTLINE + m.area_m2, outline_map, None))
+                out.append(RestoreTarget(to_px(m.pick_m), to_px(m.target_m), _VALUE_OUTLINE + m.area_m2, m.kind,
+                                         outline_map))
         if self.config.use_keypoints and keypoints is not None and keypoints.fabric == self.template.fabric:
             kreg = register(self.template, keypoints, cam, self.config.max_residual_m)
             if kreg is not None:
                 def kp_map(p_m, kreg=kreg):
                     return to_px(kreg.apply(np.asarray(p_m, float))[0])
                 for o in self.misplaced(frame, keypoints):
-                    out.append((o.now_px, o.target_px, _VALUE_KEYPOINTS + o.offset_m, kp_map, o))
-        return sorted(out, key=lambda t: -t[2])
+                    out.append(RestoreTarget(o.now_px, o.target_px, _VALUE_KEYPOINTS + o.offset_m, "moved", kp_map, o))
+        return sorted(out, key=lambda t: -t.value)
 
     def candidates(self, frame: RGBDFrame, mask: np.ndarray, primitive: str,
                    keypoints: KeypointSet | None = None) -> list[GraspAction]:
@@ -175,24 +202,31 @@ class RestorePlanner:
             return []
         mask = np.asarray(mask, dtype=bool)
         out = []
-        for now_px, full_target_px, value, to_px, part in self.targets(frame, mask, keypoints):
-            pick = _onto_cloth(mask, now_px, self.config.inset_px)
+        for t in self.targets(frame, mask, keypoints):
+            pick = _onto_cloth(mask, t.pick_px, self.config.inset_px)
             if pick is None:
                 continue
             for k, frac in enumerate(self.config.pull_fractions):
-                target_px = pick + frac * (full_target_px - pick)
-                out += self._one(primitive, mask, keypoints, pick, target_px, value - 0.01 * k, to_px, part)
+                target_px = pick + frac * (t.target_px - pick)
+                out += self._one(primitive, mask, keypoints, pick, target_px, t.value - 0.01 * k, t.to_px, t.part,
+                                 frame.camera)
         return sorted(out, key=lambda a: -a.value)
 
-    def _one(self, primitive, mask, keypoints, pick, target_px, value, to_px, part) -> list[GraspAction]:
+    def _one(self, primitive, mask, keypoints, pick, target_px, value, to_px, part,
+             camera=None) -> list[GraspAction]:
         """The candidate that carries ``pick`` to ``target_px`` (none if too short or no hold)."""
         d = target_px - pick
         dist = float(np.linalg.norm(d))
         if dist < 10.0:
             return []
         if primitive == "pick_place":
+            lift = None
+            if self.config.lift_fraction is not None and camera is not None:
+                a, b = camera.pixel_ray_to_plane(np.stack([pick, target_px]), 0.0)[:, :2]
+                lo, hi = self.config.lift_range_m
+                lift = float(np.clip(self.config.lift_fraction * np.linalg.norm(b - a), lo, hi))
             return [GraspAction("pick_place", (float(pick[0]), float(pick[1])), float(np.arctan2(d[1], d[0])),
-                                dist, 0.0, value=value)]
+                                dist, 0.0, value=value, lift_m=lift)]
         shoulder = MOVABLE_PARTS[self.template.fabric].get(part.name) if part is not None else None
         hold = self._hold(mask, to_px, pick, target_px, None if shoulder is None else keypoints.uv(shoulder))
         if hold is None:

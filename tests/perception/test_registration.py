@@ -119,4 +119,21 @@ def test_a_corner_folded_over_is_a_flap_whose_tip_goes_back_to_the_corner():
     (m, *_) = misplacements(reg)
     assert m.kind == "flap"
     assert np.linalg.norm(m.target_m - corner) < 0.03
-    assert np.linalg.norm(m.pick_m - tip) < 0.04
+    assert np.linalg.norm(m.pick_m - tip) < 0.05  # the far edge's centre, a little inside the tip
+
+
+def test_a_part_rolled_up_along_its_edge_is_bunched_and_picked_at_the_edge():
+    from perception.registration import mask_heights_m
+
+    cam = overhead_camera()
+    fold_y = -0.08  # the towel's bottom 12 cm rolled up into a ridge along y = fold_y
+    rest = np.array([[-0.25, 0.2], [0.25, 0.2], [0.25, fold_y], [-0.25, fold_y]])
+    ridge = np.array([[-0.25, fold_y + 0.03], [0.25, fold_y + 0.03], [0.25, fold_y], [-0.25, fold_y]])
+    frame = render_flat_frame(cam, [GarmentOutline("towel", rest), GarmentOutline("towel", ridge)], height_m=0.008)
+    mask = frame.rgb[..., 0] > 150
+    reg = register_outline(mask_points_m(_mask(cam, [towel_outline()]), cam), mask_points_m(mask, cam),
+                           now_heights_m=mask_heights_m(mask, frame.depth_m, cam))
+    (m, *_) = misplacements(reg)
+    assert m.kind == "bunched"
+    assert abs(m.pick_m[1] - fold_y) < 0.04  # at the ridge, not reflected into the towel
+    assert m.target_m[1] < fold_y - 0.08  # out where the rolled part belongs

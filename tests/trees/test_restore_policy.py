@@ -1,0 +1,77 @@
+"""trees.policy with the registered flat template: Eq. 3 yields to a quasi-static restore when the
+body lies in place and a part does not, and a part lying over the body is dragged, not placed."""
+import numpy as np
+import py_trees
+import pytest
+
+from perception.grasping.restore import RestoreConfig
+from perception.keypoints.base import KeypointSet
+from perception.registration import FlatTemplate, mask_points_m
+from perception.synthetic import GarmentOutline, overhead_camera, render_flat_frame, towel_outline
+from trees.config import BodyInPlaceConfig, PrimitivePolicyConfig
+from trees.keys import OBS_COVERAGE_KEY, OBS_FRAME_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY, PRIMITIVE_KEY
+from trees.policy import ChoosePrimitive
+
+W, H = 0.25, 0.2
+
+
+def _towel_scene(folded: bool):
+    cam = overhead_camera()
+    flat_frame = render_flat_frame(cam, [towel_outline()])
+    flat_mask = flat_frame.rgb[..., 0] > 150
+    template = FlatTemplate("towel", {}, outline_m=mask_points_m(flat_mask, cam))
+    if not folded:
+        return render_flat_frame(cam, [towel_outline().placed(0.3)]), template
+    # a third of the towel folded back over the rest along a line parallel to its short side
+    fold_x = W - 0.17
+    rest = np.array([[-W, H], [fold_x, H], [fold_x, -H], [-W, -H]])
+    flap = np.array([[fold_x - 0.17, H], [fold_x, H], [fold_x, -H], [fold_x - 0.17, -H]])
+    return render_flat_frame(cam, [GarmentOutline("towel", rest), GarmentOutline("towel", flap)]), template
+
+
+def _choose(frame, template, coverage, rng_seed=0, body_cfg=BodyInPlaceConfig(), restore=RestoreConfig()):
+    py_trees.blackboard.Blackboard.clear()
+    bb = py_trees.blackboard.Client(name="test")
+    for k in (OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_FRAME_KEY, OBS_MASK_KEY):
+        bb.register_key(k, access=py_trees.common.Access.WRITE)
+    bb.set(OBS_COVERAGE_KEY, coverage)
+    bb.set(OBS_KEYPOINTS_KEY, KeypointSet("towel", ()))
+    bb.set(OBS_FRAME_KEY, frame)
+    bb.set(OBS_MASK_KEY, frame.rgb[..., 0] > 150)
+    leaf = ChoosePrimitive("choose", (), np.random.default_rng(rng_seed), PrimitivePolicyConfig(),
+                           body_in_place=body_cfg, restore=restore)
+    leaf.setup(flat_template=template)
+    leaf.tick_once()
+    assert leaf.status == py_trees.common.Status.SUCCESS
+    return py_trees.blackboard.Blackboard.get(PRIMITIVE_KEY)
+
+
+def test_a_folded_towel_below_s1_gets_a_restore_drag_not_the_eq3_fling():
+    frame, template = _towel_scene(folded=True)
+    choice = _choose(frame, template, coverage=0.6)  # Eq. 3 draws a fling with P = 0.99 here
+    assert choice.body_in_place and choice.primitive == "pick_drag" and choice.restore_drag
+
+
+def test_without_the_override_eq3_flings_the_same_towel():
+    frame, template = _towel_scene(folded=True)
+    choice = _choose(frame, template, coverage=0.6, body_cfg=BodyInPlaceConfig(enabled=False))
+    assert choice.primitive == "fling" and not choice.body_in_place
+
+
+def test_a_flat_towel_has_nothing_to_restore_so_eq3_decides():
+    frame, template = _towel_scene(folded=False)
+    choice = _choose(frame, template, coverage=0.6)
+    assert choice.primitive == "fling" and not choice.body_in_place and not choice.restore_drag
+
+
+def test_no_template_no_override():
+    frame, _ = _towel_scene(folded=True)
+    choice = _choose(frame, None, coverage=0.6)
+    assert choice.primitive == "fling"
+
+
+def test_body_in_place_config_is_validated():
+    with pytest.raises(Exception):
+        BodyInPlaceConfig(min_outline_iou=1.5)
+    with pytest.raises(Exception):
+        BodyInPlaceConfig(max_restores_in_row=0)
