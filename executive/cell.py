@@ -29,6 +29,9 @@ class CellRequest:
     # both arms outside the overhead camera's view of the cloth, "home" (the kinematics default)
     # leaves the grippers over the workspace centre, hiding the middle of the cloth.
     park: str = "retract"
+    # Start from the cloth nodes saved in this .npz (a run folder's cloth_NN.npz) instead of the
+    # seeded ``init`` state: replays one moment of an episode.
+    init_file: object = None
 
 
 @dataclass(frozen=True)
@@ -132,7 +135,10 @@ def build_sim_cell(request: CellRequest, perception: PerceptionKit) -> Cell:
         calib.close()
     world = PybulletWorld(WorldConfig(garment=garment, gui=request.gui, arms=arms))
     try:
-        state = InitialStates().apply(world, request.init, request.seed)
+        if request.init_file is not None:
+            state = _state_from_file(world, request.init_file)
+        else:
+            state = InitialStates().apply(world, request.init, request.seed)
         dual_arm = world.dual_arm
         ik = DlsIK(dual_arm)
         kwargs = {"backend": world, "ik": ik, "planner": TrajectoryPlanner(dual_arm, ik=ik), "dual_arm": dual_arm,
@@ -146,6 +152,21 @@ def build_sim_cell(request: CellRequest, perception: PerceptionKit) -> Cell:
                                "from_cache": state.from_cache},
                 ground_truth_coverage=world.mesh_coverage, judge_fold=lambda: _judge(world), save_ground_truth=lambda path: _save_nodes(world, path),
                 close=world.close)
+
+
+def _state_from_file(world, path):
+    from sim.states import GeneratedState
+
+    try:
+        nodes = np.load(path)["nodes_m"]
+    except (OSError, KeyError, ValueError) as e:
+        raise ConfigError(f"--init-file {str(path)!r} is not a saved cloth state ({type(e).__name__})") from None
+    if nodes.shape != world.cloth_nodes_m().shape:
+        raise ConfigError(f"--init-file {str(path)!r} holds {nodes.shape[0]} nodes; this garment has "
+                          f"{world.cloth_nodes_m().shape[0]}")
+    world.set_cloth_state(nodes)
+    world.settle(0.5)
+    return GeneratedState(f"file:{path.name}", 0, world.cloth_nodes_m(), world.mesh_coverage(), True)
 
 
 def _save_nodes(world, path) -> None:

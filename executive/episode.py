@@ -64,7 +64,13 @@ def _run(options, perception, services, cell, setup_wall_s) -> int:
     dumps = write_tree_dumps(root, out)
     tree = py_trees.trees.BehaviourTree(root)
     progress = ProgressReporter(out, emit)
-    tree.setup(observation_listener=progress.on_observation, **cell.setup_kwargs)
+    listener = progress.on_observation
+    if cell.save_ground_truth is not None:
+        def listener(count, frame, mask, coverage, keypoints):
+            progress.on_observation(count, frame, mask, coverage, keypoints)
+            # the cloth as this observation saw it: a start state for --init-file (simulator truth)
+            cell.save_ground_truth(out / f"cloth_{count:02d}.npz")
+    tree.setup(observation_listener=listener, **cell.setup_kwargs)
     trace = TraceRecorder(out / "trace.jsonl", clock=backend.time_s)
     trace.attach(tree)
     emit(f"{options.tree}: {options.fabric} from {options.init} (seed {options.seed}), "

@@ -39,6 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tree", default="fold_tshirt", help="tree to run: " + ", ".join(known_trees()))
     p.add_argument("--fabric", choices=FABRICS, default=None, help="garment (default: the tree's own)")
     p.add_argument("--init", choices=INITS, default="crumpled", help="seeded initial cloth state")
+    p.add_argument("--init-file", type=Path, default=None,
+                   help="start from a saved cloth state (a run folder's cloth_NN.npz) instead of --init")
     p.add_argument("--seed", type=int, default=defaults.seed, help="seeds the initial state and the Eq. 3 draws")
     p.add_argument("--max-actions", type=int, default=defaults.unfold.max_actions,
                    help="action budget for the whole episode (paper: 20)")
@@ -82,6 +84,7 @@ class RunOptions:
     keypoint_weights: Path | None = None
     grasp_weights: Path | None = None
     park: str = "retract"
+    init_file: Path | None = None
     argv: tuple[str, ...] = ()  # the command line, for the summary's provenance
 
 
@@ -94,6 +97,8 @@ def parse_options(argv: list[str] | None) -> RunOptions:
     fabric = a.fabric or default_fabric(a.tree)
     if a.init in ("tucked_sleeve", "sleeve_over") and fabric != "tshirt":
         raise UsageError(f"--init {a.init} needs a tshirt, not a {fabric}")
+    if a.init_file is not None and not a.init_file.is_file():
+        raise UsageError(f"--init-file {str(a.init_file)!r} does not exist")
     if a.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {a.seed}")
     if a.max_actions < 1:
@@ -114,7 +119,7 @@ def parse_options(argv: list[str] | None) -> RunOptions:
 
     keypoint_weights = keypoint_weights_option(a.keypoint_weights, a.heuristic_keypoints)
     return RunOptions(a.tree, fabric, a.init, a.seed, out, a.gui, a.dump_only, config, keypoint_weights,
-                      a.grasp_weights, a.park, argv)
+                      a.grasp_weights, a.park, argv=argv, init_file=a.init_file)
 
 
 @dataclass(frozen=True)
@@ -136,7 +141,8 @@ def _default_perception(options: RunOptions):
 def _default_cell(options: RunOptions, perception):
     from executive.cell import CellRequest, build_sim_cell
 
-    return build_sim_cell(CellRequest(options.fabric, options.init, options.seed, options.gui, options.park),
+    return build_sim_cell(CellRequest(options.fabric, options.init, options.seed, options.gui, options.park,
+                                      options.init_file),
                           perception)
 
 
