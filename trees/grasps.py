@@ -139,8 +139,8 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
     def update(self) -> Status:
         choice = self.bb.get(PRIMITIVE_KEY)
         tried = []
-        for primitive in (choice.primitive, *self.fallbacks.get(choice.primitive, ())):
-            fresh, n_proposed, n_refused, invalid = self._candidates_for(primitive)
+        for primitive, restore_only in self._attempt_order(choice):
+            fresh, n_proposed, n_refused, invalid = self._candidates_for(primitive, restore_only)
             tried.append(f"{primitive}: {len(fresh)} of {n_proposed} proposed "
                          f"({n_refused} already refused, {len(invalid)} invalid)")
             if fresh:
@@ -148,8 +148,8 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         if fresh and primitive != choice.primitive:
             self.bb.set(PRIMITIVE_KEY, replace(choice, primitive=primitive, fallback_from=choice.primitive))
         elif not fresh:
-            primitive = choice.primitive  # report the drawn primitive's own emptiness
-            fresh, n_proposed, n_refused, invalid = self._candidates_for(primitive)
+            primitive, restore_only = self._attempt_order(choice)[0]  # report the choice's own emptiness
+            fresh, n_proposed, n_refused, invalid = self._candidates_for(primitive, restore_only)
         self.bb.set(CANDIDATES_KEY, tuple(fresh))
         self.bb.set(CANDIDATE_INDEX_KEY, 0)
         self.bb.set(SKIPPED_KEY, n_refused)
@@ -157,13 +157,27 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         self.feedback_message = "; ".join(tried)
         return Status.SUCCESS
 
-    def _candidates_for(self, primitive: str):
+    def _attempt_order(self, choice) -> list[tuple[str, bool]]:
+        """(primitive, restore candidates only) in the order to try. A choice the restore made (a
+        quasi-static action instead of Eq. 3's fling, a drag instead of Eq. 4's place) is only worth
+        its restore candidates; without a valid one the choice goes back to what Eq. 3 / Eq. 4 said."""
+        restored = getattr(choice, "body_in_place", False) or getattr(choice, "restore_drag", False)
+        if not restored:
+            return [(p, False) for p in (choice.primitive, *self.fallbacks.get(choice.primitive, ()))]
+        order = [(choice.primitive, True)]
+        if choice.restore_drag:
+            order.append(("pick_place", choice.body_in_place))
+        if choice.body_in_place:
+            order.append(("fling", False))
+        return order
+
+    def _candidates_for(self, primitive: str, restore_only: bool = False):
         frame, mask = self.bb.get(OBS_FRAME_KEY), self.bb.get(OBS_MASK_KEY)
         keypoints = self.bb.get(OBS_KEYPOINTS_KEY)
         restored = [] if self.restore is None else self.restore.candidates(frame, mask, primitive, keypoints)
         try:
-            proposed = restored + self.policy.candidates(frame, mask, primitive, keypoints=keypoints,
-                                                         k=self.k * self.oversample)
+            proposed = restored + ([] if restore_only else self.policy.candidates(
+                frame, mask, primitive, keypoints=keypoints, k=self.k * self.oversample))
         except FabricFoldError as e:
             proposed = restored
             self.bb.set(FAILURE_REASON_KEY, f"{self.name}: {e}")

@@ -75,3 +75,40 @@ def test_body_in_place_config_is_validated():
         BodyInPlaceConfig(min_outline_iou=1.5)
     with pytest.raises(Exception):
         BodyInPlaceConfig(max_restores_in_row=0)
+
+
+def test_a_restore_choice_without_a_valid_restore_candidate_goes_back_to_eq3():
+    from dataclasses import replace as dc_replace
+
+    from trees.grasps import ChooseGrasps
+    from trees.keys import CANDIDATES_KEY
+    from trees.policy import PrimitiveChoice
+
+    class _Outline:
+        name = "outline"
+
+        def candidates(self, frame, mask, primitive, keypoints=None, k=5):
+            from perception.grasping.base import GraspAction
+            return [GraspAction(primitive, (320.0, 240.0), 0.0, 40.0 if primitive == "pick_place" else 120.0)]
+
+    frame, template = _towel_scene(folded=False)  # nothing misplaced: the restore proposes nothing
+    py_trees.blackboard.Blackboard.clear()
+    bb = py_trees.blackboard.Client(name="t")
+    for k in (OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_FRAME_KEY, OBS_MASK_KEY, PRIMITIVE_KEY):
+        bb.register_key(k, access=py_trees.common.Access.WRITE)
+    bb.set(OBS_FRAME_KEY, frame)
+    bb.set(OBS_MASK_KEY, frame.rgb[..., 0] > 150)
+    bb.set(OBS_KEYPOINTS_KEY, KeypointSet("towel", ()))
+    bb.set(OBS_COVERAGE_KEY, 0.6)
+    drawn = PrimitiveChoice("pick_drag", 0.6, 0.99, body_in_place=True, restore_drag=True)
+    bb.set(PRIMITIVE_KEY, drawn)
+    leaf = ChooseGrasps("grasps", _Outline(), k=3, restore_config=RestoreConfig())
+    leaf.setup(flat_template=template)
+    leaf.tick_once()
+    got = py_trees.blackboard.Blackboard.get(PRIMITIVE_KEY)
+    assert got.primitive == "fling" and got.fallback_from == "pick_drag"
+    assert [a.primitive for a in py_trees.blackboard.Blackboard.get(CANDIDATES_KEY)] == ["fling"]
+    # a plain Eq. 4 drag (not the restore's) keeps the outline policy's drags
+    bb.set(PRIMITIVE_KEY, dc_replace(drawn, body_in_place=False, restore_drag=False))
+    leaf.tick_once()
+    assert py_trees.blackboard.Blackboard.get(PRIMITIVE_KEY).primitive == "pick_drag"
