@@ -35,7 +35,7 @@ def default_cloth_params(spec: GarmentSpec) -> ClothParams:
     """Neither garment self-collides by default: pybullet's self-contact moves a pile that also
     touches the table.
 
-    Measured (fourth session, ``python -m benchmarks.sim --drift``, ``sim/drift.py``): a crumpled
+    Measured (``python -m benchmarks.sim --drift``, ``sim/drift.py``): a crumpled
     T-shirt with self-collision, untouched on the table, slid as one piece under raw physics -
     10 cached piles: median 10.3 cm in 2 s, 7 over 5 cm, one fell off, one exploded; in
     ``fold_tshirt`` the released shirt accelerated at ~2.5 m/s^2 across the table and fell off

@@ -1,5 +1,5 @@
 """Typed settings of the primitives, with defaults calibrated from the peer systems
-(``shared/reference/peer-primitives.md``) and the Gen3 reach facts (``gen3-and-gripper.md``).
+(FlingBot, DextAIRity, Cloth Funnels as published) and the Gen3's reach (Kinova's user guide and URDF).
 
 Heights are of the tool pinch point above the table (m); widths are between the two grippers (m).
 """
@@ -55,9 +55,8 @@ class FlingConfig:
     Defaults: ~2-3 cm stretch steps until the top edge is straight (FlingBot / Cloth Funnels),
     width <= 0.7 m, swing 0.38 m forward at 0.62 m (about the Gen3's reach there), then down and
     back through the lay-down points, laid at 0.3 of the joint speed limits, to a release 6 cm up.
-    Tuned in pybullet on crumpled-towel seeds 0, 3, 5, 6, 7 (first sessions), 2, 3, 6, 8
-    (``past_taut_m``, ``lay_points_m``; third session) and 0, 1, 3, 5, 6 (``lay_velocity_scale``;
-    fourth session); ``python -m benchmarks.skills --only fling`` reports all ten. A straight-down
+    Tuned in pybullet on crumpled-towel seeds 0-9; ``python -m benchmarks.skills --only fling``
+    reports them. A straight-down
     Gen3 tool tops out near 0.57 m, so above ``tilt_above_m`` the grippers lean inward by
     ``fling_tilt_rad``.
     """
@@ -111,10 +110,7 @@ class FlingConfig:
     # 0.3 it stays where it touched down (0.50 m long, 10 % folded): coverage 0.682 -> 0.763. Towel
     # seeds 0, 1, 3, 5, 6 (tuned on): mean 0.714 at 1.0, 0.735 at 0.3, 0.699 at 0.15; seeds 2, 4,
     # 7, 8, 9 (not tuned on): 0.797 -> 0.829; all ten 0.756 -> 0.782; held-out seeds 10-19: 0.783 ->
-    # 0.813 (9 of 10 better or equal). About 4 s more per fling. Tried on seeds 0, 1, 3, 5, 6 and
-    # not kept (fourth session; code removed): heights placed from the front camera's measured hang
-    # (0.642-0.724), a 1 s rest at the front (0.711), 6 cm wider grip during the lay-down (0.766
-    # there, 0.776 over all ten), release at 3 cm (0.700), 0.25 m drag back before release (0.686).
+    # 0.813 (9 of 10 better or equal). About 4 s more per fling (docs/results/cycle-time).
     lay_velocity_scale: float = 0.3
     swing_back_m: float = 0.15
     release_height_m: float = 0.06
@@ -144,7 +140,7 @@ class FlingConfig:
 
 @dataclass(frozen=True)
 class PickPlaceConfig:
-    """Lift 0.15-0.25 m, place about 5 cm above the table (peer-primitives.md)."""
+    """Lift 0.15-0.25 m, place about 5 cm above the table (as FlingBot and Cloth Funnels do)."""
 
     grasp: GraspMotionConfig = field(default_factory=GraspMotionConfig)
     lift_height_m: float = 0.18

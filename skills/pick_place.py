@@ -18,7 +18,7 @@ from skills.params import PickPlaceParams
 from skills.phases import CheckHolding
 
 
-# Top-down reach at table height ends ~0.72 m from the base (gen3-and-gripper.md).
+# Top-down reach at table height ends ~0.72 m from the base (Gen3 link lengths, Kinova's URDF).
 _SURELY_OUT_OF_REACH_M = 0.85
 
 

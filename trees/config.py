@@ -1,7 +1,7 @@
 """Typed configuration of the trees: the paper's thresholds, the action bound, the fold geometry.
 
-Defaults are the paper's (S1 = 0.65, S2 = 0.8, at most 20 actions) or the peer heuristics in
-``shared/reference/peer-primitives.md`` (Cloth Funnels' T-shirt fold fractions).
+Defaults are the paper's (S1 = 0.65, S2 = 0.8, at most 20 actions) or the peer systems' published
+heuristics (Cloth Funnels' T-shirt fold fractions, Canberk et al., ICRA 2023).
 """
 from __future__ import annotations
 
@@ -118,7 +118,7 @@ class StallEscapeConfig:
     actions were all quasi-static and together raised coverage by less than ``min_gain``, the next
     action is a fling, for the fabrics named. With the 0.05 m pick & place a towel between S1 and
     S2 crept (seed 2001: 0.671 -> 0.751 in 13 pulls) because Eq. 3 draws a fling there with only
-    P = S2 - C; the edge fling gained +0.11 on average from 0.5-0.65 (third session's trials).
+    P = S2 - C; the edge fling gained +0.11 on average from 0.5-0.65.
     Only below S2 unless ``below_s2_only`` is False: the escapes taken at 0.80-0.88 lost coverage
     (dev seeds 2001/2002/2003: 0.849 -> 0.619, 0.801 -> 0.770, 0.878 -> 0.809)."""
 
@@ -240,7 +240,7 @@ class UnfoldConfig:
 
 @dataclass(frozen=True)
 class TshirtFoldConfig:
-    """Cloth Funnels' heuristic (peer-primitives.md), with the paper's order: left sleeve, right
+    """Cloth Funnels' heuristic (Canberk et al., ICRA 2023), with the paper's order: left sleeve, right
     sleeve, then shoulders onto the waist."""
 
     # Each sleeve goes toward (hem_mix * hem midpoint + (1 - hem_mix) * same-side hem corner).

@@ -25,7 +25,7 @@ class FlatGateConfig:
     paper's ``coverage > S2``. An empty mapping is the paper's gate.
 
     The towel's 0.9: folds from a flat towel pass the judge 6/6, but every crumpled towel that
-    left the unfold below it failed: at 0.817/0.801 (seeds 1003/1004, third session, S2 = 0.8),
+    left the unfold below it failed: at 0.817/0.801 (seeds 1003/1004, S2 = 0.8),
     0.855/0.857 (dev seeds 2003/2005 with a 0.85 bar, an edge still turned under: 3.1/4.3 cm mean
     node distance against the judge's 3 cm)."""
 
@@ -33,7 +33,7 @@ class FlatGateConfig:
     # Above the bar, a towel's one undetected corner counts when the cloth reaches to within
     # corner_tolerance_px of where the other three put it, measured along the ray from the mask
     # centre (a corner turned under ends the cloth at the fold, short of it). The detector missed
-    # a corner of towels lying at 0.862 and 0.961 (seeds 1005, 1002, third session); each then
+    # a corner of towels lying at 0.862 and 0.961 (seeds 1005, 1002); each then
     # spent its remaining actions on pulls.
     infer_towel_corner: bool = True
     corner_tolerance_px: float = 10.0

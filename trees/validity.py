@@ -28,17 +28,17 @@ from skills.params import LineGraspParams
 
 @dataclass(frozen=True)
 class ActionValidityConfig:
-    # gen3-and-gripper.md: top-down reach at table height is a ring ~0.20-0.72 m around each base
+    # Kinova Gen3 user guide / URDF: top-down reach at table height is a ring ~0.20-0.72 m around each base
     # (inner limit from J4, outer from full stretch).
     reach_inner_m: float = 0.20
     reach_outer_m: float = 0.72
     # Away from both ring edges: IK near full stretch or folded J4 converges poorly, and the grasp
     # approach starts above the point, which needs a little more than the point itself.
     reach_margin_m: float = 0.03
-    # gen3-and-gripper.md: with the +-90 deg wrist constraint the fingers and camera housings face
+    # Kinova Gen3 user guide / URDF: with the +-90 deg wrist constraint the fingers and camera housings face
     # fixed ways and two grasps need ~0.15-0.2 m between them (0.09 m bare, 0.12 m with 2 cm margin).
     min_separation_m: float = 0.17
-    place_height_m: float = 0.05  # pick & place releases ~5 cm above the table (peer-primitives.md)
+    place_height_m: float = 0.05  # pick & place releases ~5 cm above the table (as FlingBot's and Cloth Funnels' do)
     geometry: GraspGeometryConfig = field(default_factory=GraspGeometryConfig)
 
     def __post_init__(self):

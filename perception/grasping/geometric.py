@@ -176,7 +176,7 @@ class GeometricGraspPolicy:
     def _fling_edges(self, geo: MaskGeometry, kps: KeypointSet | None) -> list[GraspAction]:
         """Flings holding both ends of one garment edge, from detected keypoints: the two
         farthest-apart points through the centre usually are diagonal corners, and a cloth flung
-        by its diagonal lands as a triangle (pybullet-cloth.md: 0.31 -> 0.36 coverage; adjacent
+        by its diagonal lands as a triangle (dry-run: 0.31 -> 0.36 coverage; adjacent
         corners 0.31 -> 0.83). Each end is pulled inward toward the mask centre onto cloth."""
         cfg = self.config
         if kps is None or kps.fabric not in _EDGE_PAIRS:

@@ -23,7 +23,7 @@ from perception.mask import check_mask
 
 @dataclass(frozen=True)
 class ValueMapPolicyConfig:
-    bf16: bool = True  # bf16 autocast on the CPU: 2-3x faster here (cpu-nets-budget.md)
+    bf16: bool = True  # bf16 autocast on the CPU: 2-3x faster here (measured: perception/weights/README.md)
     chunk_views: int = 32  # views per forward pass (bounds memory; small chunks are not slower here)
     min_mask_px: int = 50
     min_separation_px: float = 6.0

@@ -122,7 +122,7 @@ def load_replay(folder: Path | str) -> ReplayContents:
     folder = Path(folder)
     if not folder.is_dir():
         raise PerceptionError(f"replay folder {folder} does not exist; "
-                              f"collect with `python -m perception.collect_grasps`")
+                              f"collect with `python -m learning.collect_grasps`")
     samples, bad = [], 0
     for path in sorted(folder.glob(f"*{SUFFIX}")):
         with path.open(encoding="utf-8") as f:

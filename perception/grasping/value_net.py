@@ -20,7 +20,7 @@ from kinematics.errors import ConfigError, MissingWeights, PerceptionError
 from perception.grasping.action_maps import ActionMapConfig
 from perception.grasping.base import PRIMITIVES
 
-TRAIN_COMMAND = "python -m perception.train_grasp"
+TRAIN_COMMAND = "python -m learning.train_grasp"
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent.parent / "weights" / "grasp_value.pt"
 BACKBONES = ("unet", "fcn")
 
@@ -141,7 +141,7 @@ def load_value_net(path: Path | str) -> ValueNetCheckpoint:
     path = Path(path)
     if not path.is_file():
         raise MissingWeights(f"grasp value net weights not found at {path}; collect data with "
-                             f"`python -m perception.collect_grasps` and train them with `{TRAIN_COMMAND}`")
+                             f"`python -m learning.collect_grasps` and train them with `{TRAIN_COMMAND}`")
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
         cfg = dict(ckpt["config"])

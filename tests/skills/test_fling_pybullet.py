@@ -11,8 +11,8 @@ pytestmark = pytest.mark.slow
 
 def test_fling_of_a_crumpled_towel_by_adjacent_corners_lays_it_out_and_tracks_the_plan():
     # Seed 8: each gripper anchors only its corner's own patch, on the towel's 0.4 m edge, so it
-    # hangs 0.5 m and its free end narrows to 0.25 m: the case the slow lay-down (fourth session,
-    # lay_velocity_scale 0.3, tuned on seeds 0, 1, 3, 5, 6) changes most here, 0.17 -> 0.92 at full
+    # hangs 0.5 m and its free end narrows to 0.25 m: the case the slow lay-down
+    # (lay_velocity_scale 0.3, tuned on seeds 0, 1, 3, 5, 6) changes most here, 0.17 -> 0.92 at full
     # speed, 0.98 now. Seed 7 (0.5 m edge, 0.90 either way) was dropped to keep this test's time
     # with the longer lay-down. The towel has no self-collision and simulates bit-reproducibly, so
     # the bound leaves only a margin for other machines.

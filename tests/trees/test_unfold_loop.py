@@ -312,7 +312,7 @@ def test_every_node_has_a_unique_explicit_name(factory, fabric):
     assert not any("-" in n and len(n) > 30 and n.count("-") >= 4 for n in names)  # no UUID names
 
 
-# ---- the towel's flat gate and the unfold pick & place lift (fourth session) ----
+# ---- the towel's flat gate and the unfold pick & place lift ----
 
 def _towel(coverage, **kw):
     return FakeWorld(fabric="towel", coverage=coverage, uv=flat_towel_uv(), **kw)

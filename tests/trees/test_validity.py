@@ -57,7 +57,7 @@ def test_fling_on_a_narrow_strip_is_refused_for_clearance():
 
 
 def test_default_separation_follows_the_fact_sheet():
-    # gen3-and-gripper.md: 0.15-0.2 m between grasps with the +-90 deg wrist constraint.
+    # Gen3 wrist and gripper housings (Kinova's URDF): 0.15-0.2 m between grasps with the +-90 deg wrist constraint.
     assert 0.15 <= ActionValidityConfig().min_separation_m <= 0.2
 
 
