@@ -148,7 +148,10 @@ class BodyInPlaceConfig:
     ``max_restores_in_row`` quasi-static actions in a row that together gained less than
     ``min_gain``, so a part the restores cannot move hands the choice back to Eq. 3."""
 
-    enabled: bool = True
+    # Off by default: on crumpled T-shirts (development seed 2000) the overrides' restores lost
+    # 0.05-0.1 coverage per run of three; a body the outline registration calls "in place" at IoU
+    # 0.55-0.65 is usually still folded.
+    enabled: bool = False
     min_outline_iou: float = 0.55
     min_part_area_m2: float = 0.015
     min_coverage: float = 0.45

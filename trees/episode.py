@@ -35,6 +35,7 @@ class AttemptSpec:
     primitive: str  # skill name: fling, pick_place, pick_drag, fold
     params: Any  # the skills.params dataclass written to the skill's parameter key
     label: str = ""  # e.g. "candidate 2/5" or "fold step: left sleeve"
+    source: str = ""  # who proposed it: "restore" (perception.grasping.restore) or "" (the grasp policy)
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,7 @@ class ActionRecord:
     reason: str
     duration_s: float  # backend-clock seconds the skill took
     time_s: float  # backend clock when the record was made
+    source: str = ""  # AttemptSpec.source
 
 
 def _get(bb, key, default):
@@ -198,7 +200,8 @@ class RecordAttempt(py_trees.decorators.Decorator):
                               primitive=attempt.primitive, params=attempt.params, label=attempt.label,
                               coverage_before=_get(self.bb, OBS_COVERAGE_KEY, None),
                               observation_index=_get(self.bb, OBS_COUNT_KEY, 0), success=success,
-                              reason=reason, duration_s=float(result.duration_s), time_s=self._now())
+                              reason=reason, duration_s=float(result.duration_s), time_s=self._now(),
+                              source=attempt.source)
         self.bb.set(ACTION_LOG_KEY, log + (record,))
 
     def _candidates_left(self) -> int:

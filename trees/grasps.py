@@ -91,6 +91,22 @@ def unproductive_params(log, coverage_now: float | None, primitive: str, cfg) ->
     return out
 
 
+def restore_cooling(log, coverage_now: float | None, config: RestoreConfig | None) -> bool:
+    """Whether a restore action lost more than ``config.max_loss`` coverage within the last
+    ``config.cooldown_actions`` executed unfold actions (each judged by the next one's starting
+    coverage, the latest by ``coverage_now``): then the restore sits out, and Eq. 3 / Eq. 4 and the
+    grasp policy act alone."""
+    if config is None:
+        return False
+    runs = [r for r in log if r.executed and r.phase == "unfold" and r.coverage_before is not None]
+    for i in range(max(0, len(runs) - config.cooldown_actions), len(runs)):
+        r = runs[i]
+        after = runs[i + 1].coverage_before if i + 1 < len(runs) else coverage_now
+        if r.source == "restore" and after is not None and r.coverage_before - after > config.max_loss:
+            return True
+    return False
+
+
 def _params_or_none(action: GraspAction):
     try:
         return _grasp_key(to_skill_params(action))
@@ -157,6 +173,11 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         self.feedback_message = "; ".join(tried)
         return Status.SUCCESS
 
+    def _cooling(self) -> bool:
+        log = self.bb.get(ACTION_LOG_KEY) if self.bb.exists(ACTION_LOG_KEY) else ()
+        coverage = self.bb.get(OBS_COVERAGE_KEY) if self.bb.exists(OBS_COVERAGE_KEY) else None
+        return restore_cooling(log, coverage, self.restore_config)
+
     def _attempt_order(self, choice) -> list[tuple[str, bool]]:
         """(primitive, restore candidates only) in the order to try. A choice the restore made (a
         quasi-static action instead of Eq. 3's fling, a drag instead of Eq. 4's place) is only worth
@@ -174,7 +195,8 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
     def _candidates_for(self, primitive: str, restore_only: bool = False):
         frame, mask = self.bb.get(OBS_FRAME_KEY), self.bb.get(OBS_MASK_KEY)
         keypoints = self.bb.get(OBS_KEYPOINTS_KEY)
-        restored = [] if self.restore is None else self.restore.candidates(frame, mask, primitive, keypoints)
+        restored = [] if self.restore is None or self._cooling() else self.restore.candidates(
+            frame, mask, primitive, keypoints)
         try:
             proposed = restored + ([] if restore_only else self.policy.candidates(
                 frame, mask, primitive, keypoints=keypoints, k=self.k * self.oversample))
@@ -263,8 +285,8 @@ class UseCandidate(py_trees.behaviour.Behaviour):
             self.feedback_message = str(e)
             return Status.FAILURE
         self.bb.set(PARAMS_KEYS[primitive], params)
-        self.bb.set(ATTEMPT_KEY, AttemptSpec("unfold", primitive, params,
-                                             f"candidate {index + 1}/{len(candidates)}"))
+        self.bb.set(ATTEMPT_KEY, AttemptSpec("unfold", primitive, params, f"candidate {index + 1}/{len(candidates)}",
+                                             source=candidates[index].source))
         self.feedback_message = f"{primitive} candidate {index + 1}/{len(candidates)}"
         return Status.SUCCESS
 

@@ -31,6 +31,7 @@ from kinematics.errors import FabricFoldError, PerceptionError
 from perception.keypoints.base import KeypointSet
 from perception.grasping.restore import RestoreConfig, RestorePlanner
 from perception.registration import misplacements
+from trees.grasps import restore_cooling
 from trees.config import BodyInPlaceConfig, PrimitivePolicyConfig, SameSidePair, StallEscapeConfig
 from trees.keys import (ACTION_LOG_KEY, FAILURE_REASON_KEY, OBS_COVERAGE_KEY, OBS_FRAME_KEY, OBS_KEYPOINTS_KEY,
                         OBS_MASK_KEY, PRIMITIVE_KEY)
@@ -205,10 +206,16 @@ class ChoosePrimitive(py_trees.behaviour.Behaviour):
             ", dragged: the part lies over or under the body" if choice.restore_drag else "")
         return Status.SUCCESS
 
+    def _cooling(self) -> bool:
+        log = self.bb.get(ACTION_LOG_KEY) if self.bb.exists(ACTION_LOG_KEY) else ()
+        coverage = self.bb.get(OBS_COVERAGE_KEY) if self.bb.exists(OBS_COVERAGE_KEY) else None
+        return restore_cooling(log, coverage, self.restore_config)
+
     def _flap_first(self, frame, keypoints) -> bool:
         """Whether the restore's best part lies over, under or bunched against other cloth: pulled
         alone, it drags the body after it (a shirt slid 0.1 m with its rolled shoulders)."""
-        if self.restore is None or self.config.mode != "multi" or not self.bb.exists(OBS_MASK_KEY):
+        if (self.restore is None or self.config.mode != "multi" or not self.bb.exists(OBS_MASK_KEY)
+                or self._cooling()):
             return False
         targets = self.restore.targets(frame, self.bb.get(OBS_MASK_KEY), keypoints)
         return bool(targets) and targets[0].kind in ("flap", "bunched")
@@ -216,7 +223,7 @@ class ChoosePrimitive(py_trees.behaviour.Behaviour):
     def _body_in_place(self, frame, coverage: float, keypoints) -> bool:
         cfg = self.body_in_place
         if (not cfg.enabled or self.restore is None or self.config.mode != "multi" or coverage < cfg.min_coverage
-                or not self.bb.exists(OBS_MASK_KEY)):
+                or not self.bb.exists(OBS_MASK_KEY) or self._cooling()):
             return False
         log = self.bb.get(ACTION_LOG_KEY) if self.bb.exists(ACTION_LOG_KEY) else ()
         if stalled(log, coverage, StallEscapeConfig(window=cfg.max_restores_in_row, min_gain=cfg.min_gain)):

@@ -35,6 +35,7 @@ class GraspAction:
     value: float = 0.0  # the policy's score (higher is better)
     target_px: tuple[float, float] | None = None
     lift_m: float | None = None  # pick_place only: carry this high (None: the caller's default)
+    source: str = ""  # who proposed it, when not the grasp policy itself (e.g. "restore")
 
     def __post_init__(self):
         if self.primitive not in PRIMITIVES:

@@ -71,6 +71,11 @@ class RestoreConfig:
     # flat across the cloth under it; None: the caller's default lift.
     lift_fraction: float | None = 0.5
     lift_range_m: tuple[float, float] = (0.05, 0.15)
+    # After a restore loses more than max_loss coverage, restores sit out the next
+    # cooldown_actions actions (trees.grasps.restore_cooling): on a crumpled shirt whose body is
+    # not flat, restore drags lost 0.02-0.09 each in a row (development seed 2000).
+    max_loss: float = 0.01
+    cooldown_actions: int = 3
 
     def __post_init__(self):
         for n in ("min_offset_m", "min_body_offset_m", "min_hold_separation_px", "max_residual_m",
@@ -226,7 +231,7 @@ class RestorePlanner:
                 lo, hi = self.config.lift_range_m
                 lift = float(np.clip(self.config.lift_fraction * np.linalg.norm(b - a), lo, hi))
             return [GraspAction("pick_place", (float(pick[0]), float(pick[1])), float(np.arctan2(d[1], d[0])),
-                                dist, 0.0, value=value, lift_m=lift)]
+                                dist, 0.0, value=value, lift_m=lift, source="restore")]
         shoulder = MOVABLE_PARTS[self.template.fabric].get(part.name) if part is not None else None
         hold = self._hold(mask, to_px, pick, target_px, None if shoulder is None else keypoints.uv(shoulder))
         if hold is None:
@@ -236,7 +241,7 @@ class RestorePlanner:
         # first grasp (mid - width/2 along the angle) pins, the second is dragged to the target
         return [GraspAction("pick_drag", (float(mid[0]), float(mid[1])), float(np.arctan2(d[1], d[0])),
                             float(np.linalg.norm(d)), 0.0, value=value,
-                            target_px=(float(target_px[0]), float(target_px[1])))]
+                            target_px=(float(target_px[0]), float(target_px[1])), source="restore")]
 
     def _hold(self, mask, to_px, pick: np.ndarray, target_px: np.ndarray,
               anchor: np.ndarray | None) -> np.ndarray | None:

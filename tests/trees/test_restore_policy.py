@@ -29,7 +29,10 @@ def _towel_scene(folded: bool):
     return render_flat_frame(cam, [GarmentOutline("towel", rest), GarmentOutline("towel", flap)]), template
 
 
-def _choose(frame, template, coverage, rng_seed=0, body_cfg=BodyInPlaceConfig(), restore=RestoreConfig()):
+ON = BodyInPlaceConfig(enabled=True)
+
+
+def _choose(frame, template, coverage, rng_seed=0, body_cfg=ON, restore=RestoreConfig()):
     py_trees.blackboard.Blackboard.clear()
     bb = py_trees.blackboard.Client(name="test")
     for k in (OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_FRAME_KEY, OBS_MASK_KEY):
@@ -54,7 +57,7 @@ def test_a_folded_towel_below_s1_gets_a_restore_drag_not_the_eq3_fling():
 
 def test_without_the_override_eq3_flings_the_same_towel():
     frame, template = _towel_scene(folded=True)
-    choice = _choose(frame, template, coverage=0.6, body_cfg=BodyInPlaceConfig(enabled=False))
+    choice = _choose(frame, template, coverage=0.6, body_cfg=BodyInPlaceConfig())  # the default: off
     assert choice.primitive == "fling" and not choice.body_in_place
 
 
@@ -112,3 +115,46 @@ def test_a_restore_choice_without_a_valid_restore_candidate_goes_back_to_eq3():
     bb.set(PRIMITIVE_KEY, dc_replace(drawn, body_in_place=False, restore_drag=False))
     leaf.tick_once()
     assert py_trees.blackboard.Blackboard.get(PRIMITIVE_KEY).primitive == "pick_drag"
+
+
+def _rec(source, before, primitive="pick_drag"):
+    from trees.episode import ActionRecord
+    return ActionRecord(1, True, "unfold", primitive, None, "", before, 1, True, "", 1.0, 0.0, source=source)
+
+
+def test_a_restore_that_lost_coverage_sits_out_the_next_actions():
+    from trees.grasps import restore_cooling
+
+    cfg = RestoreConfig(max_loss=0.01, cooldown_actions=2)
+    assert not restore_cooling([_rec("restore", 0.60)], 0.62, cfg)  # it gained
+    assert restore_cooling([_rec("restore", 0.60)], 0.55, cfg)  # it lost 0.05
+    assert not restore_cooling([_rec("", 0.60)], 0.55, cfg)  # a loss, but not the restore's
+    # two actions later the restore may try again
+    log = [_rec("restore", 0.60), _rec("", 0.55, "fling"), _rec("", 0.65, "fling")]
+    assert not restore_cooling(log, 0.66, cfg)
+    assert restore_cooling(log[:2], 0.65, cfg)
+
+
+def test_while_cooling_a_folded_towel_gets_eq3s_fling_back():
+    frame, template = _towel_scene(folded=True)
+    py_trees.blackboard.Blackboard.clear()
+    from trees.keys import ACTION_LOG_KEY
+    bb = py_trees.blackboard.Client(name="log")
+    bb.register_key(ACTION_LOG_KEY, access=py_trees.common.Access.WRITE)
+
+    def choose_with_log():
+        bb.set(ACTION_LOG_KEY, (_rec("restore", 0.70),))
+        b2 = py_trees.blackboard.Client(name="test")
+        for k in (OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_FRAME_KEY, OBS_MASK_KEY):
+            b2.register_key(k, access=py_trees.common.Access.WRITE)
+        b2.set(OBS_COVERAGE_KEY, 0.6)
+        b2.set(OBS_KEYPOINTS_KEY, KeypointSet("towel", ()))
+        b2.set(OBS_FRAME_KEY, frame)
+        b2.set(OBS_MASK_KEY, frame.rgb[..., 0] > 150)
+        leaf = ChoosePrimitive("choose", (), np.random.default_rng(0), PrimitivePolicyConfig(),
+                               body_in_place=ON, restore=RestoreConfig())
+        leaf.setup(flat_template=template)
+        leaf.tick_once()
+        return py_trees.blackboard.Blackboard.get(PRIMITIVE_KEY)
+    choice = choose_with_log()  # the last restore went 0.70 -> 0.60
+    assert choice.primitive == "fling" and not choice.body_in_place
