@@ -2,19 +2,28 @@
 
 Prints one line per action and a summary; writes the tree dumps, ``trace.jsonl``, an overhead image
 per action, ``coverage.png`` and ``summary.json`` into ``--out``. Exit codes: 0 the tree succeeded,
-1 it failed (the summary says why), 2 bad usage (unknown tree, bad option value, missing weights),
-130 interrupted with Ctrl-C.
+1 it failed (the summary says why: also a backend error no skill caught, or a backend that stopped
+making progress), 2 bad usage (unknown tree, bad option value, missing weights, an ``--out`` that
+is a file or a folder that cannot be created or written), 130 interrupted with Ctrl-C, 143 stopped
+with SIGTERM.
+
+SIGTERM halts like Ctrl-C: the running skill cancels its motion, both grippers open, the arms
+stop, the trace is flushed and the summary written (status INTERRUPTED); then the exit code is
+143. Further SIGTERMs are ignored while that happens, so that the summary gets written.
 """
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+import threading
 from dataclasses import dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Callable
 
-from executive.exit_codes import EXIT_FAILED, EXIT_USAGE
+from executive.exit_codes import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE
 from kinematics.errors import ConfigError, FabricFoldError, MissingWeights
 from trees.config import FABRICS, POLICY_MODES, PrimitivePolicyConfig, TreeConfig
 from trees.gate import PAPER_GATE
@@ -25,6 +34,52 @@ INITS = ("crumpled", "mild", "tucked_sleeve", "flat", "half", "sleeve_over")
 
 class UsageError(ConfigError):
     """A command-line option is missing or out of range."""
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised by the SIGTERM handler: a KeyboardInterrupt, so every Ctrl-C path (halt, trace,
+    summary) runs for it too."""
+
+
+def check_out_dir(out: Path) -> None:
+    """``out`` must be a folder that exists or can be created, and that takes a file; creates it.
+    Raises UsageError with one line otherwise."""
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {str(out)!r} is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UsageError(f"--out {str(out)!r} cannot be created ({e.strerror or type(e).__name__})") from None
+    probe = out / f".write-test-{os.getpid()}"
+    try:
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise UsageError(f"--out {str(out)!r} is not writable ({e.strerror or type(e).__name__})") from None
+
+
+class _SigtermHalts:
+    """While active (main thread only), the first SIGTERM raises ``Terminated``; later ones are ignored."""
+
+    def __init__(self):
+        self.received = False
+        self._previous = None
+
+    def _handler(self, signum, frame):
+        if self.received:
+            return
+        self.received = True
+        raise Terminated()
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
+        return False
 
 
 class _Parser(argparse.ArgumentParser):
@@ -151,10 +206,22 @@ def default_services() -> Services:
 
 
 def main(argv: list[str] | None = None, services: Services | None = None) -> int:
+    with _SigtermHalts() as sigterm:
+        try:
+            rc = _main(argv, services)
+        except KeyboardInterrupt:  # outside the tick loop (which halts and reports by itself)
+            print("error: terminated (SIGTERM)" if sigterm.received else "error: interrupted", file=sys.stderr)
+            rc = EXIT_INTERRUPTED
+    # The episode reports a SIGTERM as it reports Ctrl-C; the exit code tells them apart.
+    return EXIT_TERMINATED if sigterm.received and rc == EXIT_INTERRUPTED else rc
+
+
+def _main(argv, services) -> int:
     services = services or default_services()
     try:
         options = parse_options(argv)
         perception = services.perception(options)
+        check_out_dir(options.out_dir)
     except FabricFoldError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
