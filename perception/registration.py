@@ -356,7 +356,7 @@ def _components(img: np.ndarray, min_cells: int) -> list[np.ndarray]:
 
 
 def misplacements(reg: OutlineRegistration, min_area_m2: float = 0.006, open_cells: int = 1,
-                  far_edge_fraction: float = 0.8, bunched_height_m: float = 0.012) -> list[Misplacement]:
+                  far_edge_fraction: float = 0.8, bunched_height_m: float | None = 0.012) -> list[Misplacement]:
     """The outline's uncovered parts, largest first, each with the cloth that belongs there.
 
     An uncovered part next to cloth lying outside the outline (a sleeve pointing the wrong way)
@@ -404,7 +404,8 @@ def misplacements(reg: OutlineRegistration, min_area_m2: float = 0.006, open_cel
         far = np.abs(dist) >= far_edge_fraction * np.max(np.abs(dist))
         target = pts[far].mean(0)
         d_t = float((target - p_line) @ normal)
-        if reg.height is not None and _edge_height(reg, edge, d_t, normal) > bunched_height_m:
+        if (bunched_height_m is not None and reg.height is not None
+                and _edge_height(reg, edge, d_t, normal) > bunched_height_m):
             # the cloth nearest the target along the edge, just inside it
             e_all = reg.grid.centres_m(edge)
             foot = e_all[int(np.argmin(np.linalg.norm(e_all - (target - d_t * normal), axis=1)))]

@@ -76,6 +76,12 @@ class RestoreConfig:
     # not flat, restore drags lost 0.02-0.09 each in a row (development seed 2000).
     max_loss: float = 0.01
     cooldown_actions: int = 3
+    # Tell a part bunched along its fold (picked at the fold) from a flap (picked at its reflected
+    # tip) by the cloth's height there; None: every uncovered part next to cloth is a flap. Off:
+    # a sleeve folded over a flat body stands 1-2 cm high at the shoulder and was read as bunched
+    # (sleeve_over, development seed 2000: 0.901 -> 0.868, as a flap 0.901 -> 0.936), and the one
+    # truly rolled edge tried did not unroll when dragged (0.638 -> 0.636).
+    bunched_height_m: float | None = None
 
     def __post_init__(self):
         for n in ("min_offset_m", "min_body_offset_m", "min_hold_separation_px", "max_residual_m",
@@ -189,7 +195,7 @@ class RestorePlanner:
         if reg is not None:
             def outline_map(p_m, reg=reg):
                 return to_px(reg.apply(np.asarray(p_m, float))[0])
-            for m in misplacements(reg, self.config.min_part_area_m2):
+            for m in misplacements(reg, self.config.min_part_area_m2, bunched_height_m=self.config.bunched_height_m):
                 out.append(RestoreTarget(to_px(m.pick_m), to_px(m.target_m), _VALUE_OUTLINE + m.area_m2, m.kind,
                                          outline_map))
         if self.config.use_keypoints and keypoints is not None and keypoints.fabric == self.template.fabric:
