@@ -30,6 +30,7 @@ class ActionRow:
     coverage_after: float | None
     duration_s: float
     image: str | None
+    source: str = ""  # trees.episode.ActionRecord.source ("restore" or "" for the grasp policy)
 
 
 def describe_params(params) -> str:
@@ -81,7 +82,7 @@ class ProgressReporter:
             image = None if rgb is None else save_overhead(
                 rgb, self.out_dir / f"overhead_{rec.index:02d}_{rec.primitive}.png").name
             row = ActionRow(rec.index, rec.executed, rec.phase, rec.primitive, rec.label, rec.params, rec.success,
-                            rec.reason, rec.coverage_before, coverage, rec.duration_s, image)
+                            rec.reason, rec.coverage_before, coverage, rec.duration_s, image, rec.source)
             self.rows.append(row)
             self.emit(self.format_row(row))
         self._pending = still
@@ -97,5 +98,6 @@ class ProgressReporter:
         after = "?" if row.coverage_after is None else f"{row.coverage_after:.3f}"
         outcome = "ok" if row.success else f"FAILED ({row.reason})"
         kind = "action" if row.executed else "refused"
-        return (f"{kind} {row.index:2d} [{row.phase}] {row.primitive} {describe_params(row.params)}: "
+        where = f"{row.phase}, {row.source}" if row.source else row.phase
+        return (f"{kind} {row.index:2d} [{where}] {row.primitive} {describe_params(row.params)}: "
                 f"coverage {before} -> {after}, {row.duration_s:.1f} s, {outcome}")
