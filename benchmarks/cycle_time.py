@@ -50,6 +50,7 @@ from benchmarks import skills as bench
 from executive.seeds import development_seeds, split_of, split_of_all
 from sim.states import InitialStates
 from skills.config import PARK_LIMITS
+from skills.errors import FailureCategory
 
 PRIMITIVES = ("fling", "pick_place", "pick_drag", "fold")
 GARMENTS = ("towel", "tshirt")
@@ -269,7 +270,8 @@ def run_trial(primitive: str, garment: str, seed: int, park_limits: str = "gen3_
             meter.reset()  # the state restore and the observation before the skill are not its time
             status, res, wall = bench.run_leaf(leaf, rig)
             moved = not np.allclose(rig.world.joint_positions_rad(), q0, atol=1e-6)
-            if status == Status.SUCCESS or moved or not res.reason.startswith(("clearance", "unreachable")):
+            if status == Status.SUCCESS or moved or res.category not in (FailureCategory.CLEARANCE,
+                                                                         FailureCategory.UNREACHABLE):
                 break
         w = rig.world
         return RunRecord(primitive, garment, seed, status.name, res.reason, float(res.duration_s), float(wall),

@@ -22,6 +22,7 @@ from sim.garments import TowelSpec, TShirtSpec
 from sim.states import InitialStates
 from sim.world import PybulletWorld, WorldConfig
 from skills.config import PickDragConfig
+from skills.errors import FailureCategory
 from skills.params import OBS_FRAME_KEY, OBS_MASK_KEY, SKILL_RESULT_KEY, LineGraspParams
 
 
@@ -289,7 +290,8 @@ def fling_trial(garment: str, seed: int, rig: Rig | None = None, config=None,
             leaf = Fling("fling", "/params/fling", config)
             status, res, wall = run_leaf(leaf, rig)
             moved = not np.allclose(rig.world.joint_positions_rad(), q0, atol=1e-6)
-            if status == Status.SUCCESS or moved or not res.reason.startswith(("clearance", "unreachable")):
+            if status == Status.SUCCESS or moved or res.category not in (FailureCategory.CLEARANCE,
+                                                                         FailureCategory.UNREACHABLE):
                 break
         log = leaf.stretch_log
         return FlingTrial(seed, st.coverage, rig.world.mesh_coverage(), status.name, res.reason,

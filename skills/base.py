@@ -29,7 +29,7 @@ from kinematics.camera import RGBDFrame
 from kinematics.errors import ConfigError, FabricFoldError, PerceptionError, TrajectoryRefused, UnreachablePose
 from skills.approach import raised
 from skills.backend import ARMS, RobotBackend
-from skills.errors import BackendFailure, InvalidSkillInput, SkillFailure, UnreachableGrasp
+from skills.errors import BackendFailure, FailureCategory, InvalidSkillInput, SkillFailure, UnreachableGrasp
 from skills.motion import MotionPlanner
 from skills.params import OBS_FRAME_KEY, OBS_MASK_KEY, SKILL_RESULT_KEY, SkillResult
 from skills.phases import Move, OpenGrippers, PhaseRunner, PhaseTime
@@ -83,6 +83,7 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
         self._backend_failed = False  # a broken backend is not asked to move again
         self._q_start_rad: np.ndarray | None = None
         self._failure: str = ""
+        self._category = FailureCategory.NONE
         self._start_time_s = 0.0
         self._caught_cloth = False
         self._phase_steps = 0
@@ -109,6 +110,7 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
         if self.backend is None or self.motion is None:
             raise ConfigError(f"skill leaf {self.name!r} was ticked before setup(backend=..., ...)")
         self._failure = ""
+        self._category = FailureCategory.NONE
         self._caught_cloth = False
         self._runner = None
         self._recovery = None
@@ -178,22 +180,25 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
         q = np.asarray(self.backend.joint_positions_rad(), dtype=float).copy()
         return SkillInputs(params, frame, None if mask is None else np.asarray(mask, dtype=bool), q)
 
+    def _fail(self, failure: SkillFailure) -> None:
+        self._failure, self._category = failure.reason, failure.category
+
     def _guarded(self, fn):
         """Run planning/execution code, turning deliberate errors into a failure reason."""
         try:
             return fn()
         except SkillFailure as e:
-            self._failure = e.reason
+            self._fail(e)
         except UnreachablePose as e:
-            self._failure = UnreachableGrasp(str(e)).reason
+            self._fail(UnreachableGrasp(str(e)))
         except TrajectoryRefused as e:
             # The planner's own refusals (joint limits, a tool line leaving the workspace) mean the
             # motion cannot be done; clearance refusals arrive as ClearanceRefused above.
-            self._failure = UnreachableGrasp(f"trajectory refused: {e}").reason
+            self._fail(UnreachableGrasp(f"trajectory refused: {e}"))
         except (ConfigError, PerceptionError) as e:
-            self._failure = InvalidSkillInput(str(e)).reason
+            self._fail(InvalidSkillInput(str(e)))
         except FabricFoldError as e:  # the backend's own failures (e.g. a simulator explosion)
-            self._failure = BackendFailure(f"{type(e).__name__}: {e}").reason
+            self._fail(BackendFailure(f"{type(e).__name__}: {e}"))
             self._backend_failed = True
         return False
 
@@ -236,8 +241,8 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
             # The way back broke the backend (a simulator explosion): that, not the missed grasp,
             # is what the tree must act on.
             self._abort_motion()
-            self._failure = BackendFailure(f"{type(e).__name__}: {e} (returning to the start after: "
-                                           f"{self._failure})").reason
+            self._fail(BackendFailure(f"{type(e).__name__}: {e} (returning to the start after: "
+                                           f"{self._failure})"))
             self._backend_failed = True
             self._recovery = None
             return False
@@ -286,4 +291,5 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
         self.blackboard.set(SKILL_RESULT_KEY, SkillResult(
             skill=self.skill_name, success=success, reason=reason,
             duration_s=float(self.backend.time_s() - self._start_time_s),
-            caught_cloth=self._caught_cloth))
+            caught_cloth=self._caught_cloth,
+            category=FailureCategory.NONE if success else (self._category or FailureCategory.SKILL)))

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from skills.errors import FailureCategory
+
 OBS_FRAME_KEY = "/observation/frame"
 OBS_MASK_KEY = "/observation/mask"
 SKILL_RESULT_KEY = "/skill/result"
@@ -59,6 +61,12 @@ class FoldParams:
 class SkillResult:
     skill: str
     success: bool
-    reason: str = ""  # empty on success; e.g. "unreachable: ...", "no cloth grasped: ...", "clearance: ..."
+    reason: str = ""  # for people; empty on success, e.g. "unreachable: ...", "no cloth grasped: ..."
     duration_s: float = 0.0  # backend-clock seconds from start to end
     caught_cloth: bool = False
+    category: FailureCategory = FailureCategory.NONE  # for trees to branch on; NONE on success
+
+    @property
+    def arms_moved(self) -> bool:
+        """Whether the robot moved (a refused plan takes no backend time): an action, not an attempt."""
+        return self.duration_s > 0.0

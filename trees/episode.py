@@ -20,7 +20,7 @@ from typing import Any
 import py_trees
 from py_trees.common import Access, Status
 
-from skills.errors import BackendFailure
+from skills.errors import FailureCategory
 
 from trees.keys import (ACTION_LOG_KEY, ACTIONS_KEY, ATTEMPT_KEY, CANDIDATE_INDEX_KEY, CANDIDATES_KEY,
                         FAILURE_REASON_KEY, FAILURES_IN_ROW_KEY, FALLBACK_KEY, REFUSED_KEY,
@@ -53,6 +53,7 @@ class ActionRecord:
     duration_s: float  # backend-clock seconds the skill took
     time_s: float  # backend clock when the record was made
     source: str = ""  # AttemptSpec.source
+    category: FailureCategory = FailureCategory.NONE  # the skill's typed outcome (SkillResult.category)
 
 
 def _get(bb, key, default):
@@ -91,7 +92,7 @@ class BudgetGuard(py_trees.behaviour.Behaviour):
         self.max_actions = max_actions
         self.max_failures_in_row = max_failures_in_row
         self.bb = self.attach_blackboard_client(name=name)
-        for key in (ACTIONS_KEY, FAILURES_IN_ROW_KEY, OBS_COVERAGE_KEY):
+        for key in (ACTIONS_KEY, FAILURES_IN_ROW_KEY, OBS_COVERAGE_KEY, ACTION_LOG_KEY):
             self.bb.register_key(key, access=Access.READ)
         self.bb.register_key(FAILURE_REASON_KEY, access=Access.WRITE)
 
@@ -99,7 +100,8 @@ class BudgetGuard(py_trees.behaviour.Behaviour):
         actions = _get(self.bb, ACTIONS_KEY, 0)
         in_row = _get(self.bb, FAILURES_IN_ROW_KEY, 0)
         last = _get(self.bb, FAILURE_REASON_KEY, "") if in_row else ""
-        if in_row and last.startswith(BackendFailure.category + ":"):
+        log = _get(self.bb, ACTION_LOG_KEY, ())
+        if in_row and log and log[-1].category == FailureCategory.BACKEND:
             # A broken robot or simulator is not retried (dry-run: two more flings were "attempted"
             # on a T-shirt that had already fallen through the table).
             reason = f"the backend failed; the episode stops (last: {last})"
@@ -167,7 +169,7 @@ class RecordAttempt(py_trees.decorators.Decorator):
         result = _get(self.bb, SKILL_RESULT_KEY, None)
         ran = attempt is not None and result is not None
         success = status == Status.SUCCESS and (not ran or bool(result.success))
-        executed = ran and float(result.duration_s) > 0.0
+        executed = ran and result.arms_moved
         if ran:
             reason = "" if success else (result.reason or f"{attempt.primitive} failed")
             self._log(attempt, result, success, executed, reason)
@@ -201,7 +203,7 @@ class RecordAttempt(py_trees.decorators.Decorator):
                               coverage_before=_get(self.bb, OBS_COVERAGE_KEY, None),
                               observation_index=_get(self.bb, OBS_COUNT_KEY, 0), success=success,
                               reason=reason, duration_s=float(result.duration_s), time_s=self._now(),
-                              source=attempt.source)
+                              source=attempt.source, category=FailureCategory(result.category))
         self.bb.set(ACTION_LOG_KEY, log + (record,))
 
     def _candidates_left(self) -> int:

@@ -17,6 +17,7 @@ from kinematics.camera import PinholeCamera, RGBDFrame
 from perception.grasping.base import GraspAction
 from perception.keypoints.base import KEYPOINT_NAMES, Keypoint, KeypointSet
 from skills.backend import GraspReport
+from skills.errors import FailureCategory
 from skills.params import SKILL_RESULT_KEY, SkillResult
 from trees.deps import PerceptionKit, SkillLeaves
 
@@ -207,8 +208,12 @@ class FakeSkill(py_trees.behaviour.Behaviour):
         ok = outcome is True
         if ok:
             self.world.coverage = max(0.0, self.world.coverage + self.world.gain.get(self.skill, 0.0))
-        self.bb.set(SKILL_RESULT_KEY, SkillResult(self.skill, ok, "" if ok else str(outcome),
-                                                  self.world.time_s - self._start, ok))
+        reason = "" if ok else str(outcome)
+        # a scripted reason reads like a real skill's: its category's words first
+        category = FailureCategory.NONE if ok else next(
+            (c for c in FailureCategory if c.value and reason.startswith(c.value + ":")), FailureCategory.SKILL)
+        self.bb.set(SKILL_RESULT_KEY, SkillResult(self.skill, ok, reason, self.world.time_s - self._start, ok,
+                                                  category))
         return Status.SUCCESS if ok else Status.FAILURE
 
     def terminate(self, new_status: Status) -> None:
