@@ -178,6 +178,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--render"]:  # census.md again from census.json alone
+        if len(argv) != 2 or not Path(argv[1]).is_file():
+            print("error: --render takes one census.json file", file=sys.stderr)
+            return EXIT_USAGE
+        data = json.loads(Path(argv[1]).read_text())
+        md = markdown({k: data[k] for k in ("folded", "failed_to_run", "causes")}, data["meta"])
+        Path(argv[1]).with_name("census.md").write_text(md)
+        print(md)
+        return 0
     a = build_parser().parse_args(argv)
     try:
         seeds = development_seeds(a.seeds, a.seed_start)
@@ -204,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
         commit = (json.loads(first.read_text()).get("provenance") or {}).get("commit")
     meta = {"tree": f"fold_{a.fabric}", "fabric": a.fabric, "init": a.init, "seeds": seeds,
             "split": split_of_all(seeds), "commit": commit,
-            "command": "python -m benchmarks.census " + " ".join(argv if argv is not None else sys.argv[1:])}
+            "command": "python -m benchmarks.census " + " ".join(argv)}
     for cause, ss in result["causes"].items():
         for s in ss:
             d = trial_root / f"seed-{s}"

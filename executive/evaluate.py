@@ -345,7 +345,24 @@ def _trial_entry(result: dict) -> dict:
     return entry
 
 
+def render(results_json: Path) -> str:
+    """``results.md`` as the run wrote it, from its ``results.json`` alone (records are rerun, not
+    edited: this is how a reader checks that the table and the numbers agree)."""
+    data = json.loads(Path(results_json).read_text())
+    meta = data["meta"]
+    return markdown_table(data["policies"], meta, int(meta.get("after", 5)))
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--render"]:
+        if len(argv) != 2 or not Path(argv[1]).is_file():
+            print("error: --render takes one results.json file", file=sys.stderr)
+            return EXIT_USAGE
+        md = render(Path(argv[1]))
+        Path(argv[1]).with_name("results.md").write_text(md)
+        print(md)
+        return 0
     a = build_parser().parse_args(argv)
     try:
         policies = _validate(a)
@@ -395,7 +412,7 @@ def main(argv: list[str] | None = None) -> int:
     stats = aggregate(results, a.after)
     trial_commits = sorted({(r.get("provenance") or {}).get("commit") for r in results} - {None})
     meta = {"fabric": a.fabric, "init": a.init, "task": a.task, "trials": len(seeds), "seeds": seeds,
-            "max_actions": a.max_actions, "s1": a.s1,
+            "max_actions": a.max_actions, "s1": a.s1, "after": a.after,
             "seed_base": None if a.seeds is not None or a.split == EVALUATION else seeds[0],
             "keypoint_detector": "heuristic" if keypoint_weights is None else portable_path(keypoint_weights),
             "command": provenance["command"],

@@ -146,3 +146,15 @@ def test_default_seeds_are_development_seeds(tmp_path):
     meta = json.loads((tmp_path / "results.json").read_text())["meta"]
     assert meta["seeds"] == [2000, 2001] and meta["seed_split"] == "development" and meta["seed_base"] == 2000
     assert "seeds 2000-2001: development split" in (tmp_path / "results.md").read_text()
+
+
+def test_results_md_regenerates_byte_identical_from_results_json(tmp_path, capsys):
+    _done(tmp_path, "pp", range(2000, 2004))
+    assert main(["--init", "mild", "--task", "unfold", "--policy", "pp", "--seeds", "2000,2001,2002,2003",
+                 "--heuristic-keypoints", "--after", "3", "--out", str(tmp_path)]) == 0
+    written = (tmp_path / "results.md").read_bytes()
+    (tmp_path / "results.md").write_text("edited by hand")
+    assert main(["--render", str(tmp_path / "results.json")]) == 0
+    assert (tmp_path / "results.md").read_bytes() == written
+    assert main(["--render", str(tmp_path / "missing.json")]) == 2
+    assert "one results.json" in capsys.readouterr().err
