@@ -7,7 +7,8 @@ did not end folded under one cause, judged from its summary and the cloth's fina
 - ``simulator failure``: the episode ended on a cloth instability or without a final measurement;
 - ``fold judged a miss``: the fold sequence ran and the judge rejected the result;
 - ``fold step failed``: the fold sequence started and did not finish;
-- ``gate shut on an undetected keypoint``: the cloth ended above S2 and the fold never started;
+- ``gate shut on an undetected keypoint``: the cloth ended above the gate's coverage bar (S2, or
+  the fabric's flat bar) and the fold never started;
 - ``sleeve under the body`` / ``sleeve folded or twisted``: the T-shirt's body lies flat (its nodes
   within ``body_rms_m`` of the rigidly registered flat body) and a sleeve does not;
 - ``corner turned under``: the towel's nodes away from its corners lie flat, a corner's do not;
@@ -93,6 +94,14 @@ def shape_cause(fabric: str, nodes_m: np.ndarray, flat_m: np.ndarray, cfg: Censu
     return None
 
 
+def _gate_bar(summary: dict, cfg: CensusConfig) -> float:
+    """The coverage the episode's gate needed: S2, or the fabric's flat bar where it ran with one."""
+    unfold = ((summary.get("provenance") or {}).get("config") or {}).get("unfold") or {}
+    s2 = (unfold.get("policy") or {}).get("s2", cfg.s2)
+    bars = (unfold.get("flat_gate") or {}).get("min_coverage") or {}
+    return max(float(s2), float(bars.get(summary.get("fabric"), 0.0)))
+
+
 def classify(summary: dict, trial_dir: Path, cfg: CensusConfig) -> str | None:
     """The cause an episode did not end folded (None: it ended folded)."""
     if summary.get("folded"):
@@ -104,7 +113,7 @@ def classify(summary: dict, trial_dir: Path, cfg: CensusConfig) -> str | None:
         return "fold judged a miss"
     if summary.get("fold_actions", 0) > 0:
         return "fold step failed"
-    if summary["coverage_final"] > cfg.s2:
+    if summary["coverage_final"] > _gate_bar(summary, cfg):
         return "gate shut on an undetected keypoint"
     npz = trial_dir / "final_cloth.npz"
     if npz.exists():

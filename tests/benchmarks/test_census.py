@@ -25,6 +25,8 @@ def test_causes_from_the_summary(tmp_path):
     assert classify(_summary(fold_sequence_completed=True), tmp_path, cfg) == "fold judged a miss"
     assert classify(_summary(fold_actions=1), tmp_path, cfg) == "fold step failed"
     assert classify(_summary(coverage_final=0.85), tmp_path, cfg) == "gate shut on an undetected keypoint"
+    barred = {"provenance": {"config": {"unfold": {"policy": {"s2": 0.8}, "flat_gate": {"min_coverage": {"towel": 0.9}}}}}}
+    assert classify(_summary(coverage_final=0.85, **barred), tmp_path, cfg) == "other"  # below the towel's bar
     flings = [{"executed": True, "phase": "unfold", "primitive": "fling"}] * 3
     assert classify(_summary(action_log=flings), tmp_path, cfg) == "budget spent in flings"
     assert classify(_summary(), tmp_path, cfg) == "other"
