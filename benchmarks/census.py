@@ -96,9 +96,12 @@ def shape_cause(fabric: str, nodes_m: np.ndarray, flat_m: np.ndarray, cfg: Censu
 
 def _gate_bar(summary: dict, cfg: CensusConfig) -> float:
     """The coverage the episode's gate needed: S2, or the fabric's flat bar where it ran with one."""
+    from trees.gate import FlatGateConfig
+
     unfold = ((summary.get("provenance") or {}).get("config") or {}).get("unfold") or {}
     s2 = (unfold.get("policy") or {}).get("s2", cfg.s2)
-    bars = (unfold.get("flat_gate") or {}).get("min_coverage") or {}
+    # a summary from before runs recorded their config ran with the default bars
+    bars = (unfold.get("flat_gate") or {}).get("min_coverage") or dict(FlatGateConfig().min_coverage)
     return max(float(s2), float(bars.get(summary.get("fabric"), 0.0)))
 
 

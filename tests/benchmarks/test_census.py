@@ -24,7 +24,8 @@ def test_causes_from_the_summary(tmp_path):
     assert classify(_summary(failure_reason="backend: ClothUnstable"), tmp_path, cfg) == "simulator failure"
     assert classify(_summary(fold_sequence_completed=True), tmp_path, cfg) == "fold judged a miss"
     assert classify(_summary(fold_actions=1), tmp_path, cfg) == "fold step failed"
-    assert classify(_summary(coverage_final=0.85), tmp_path, cfg) == "gate shut on an undetected keypoint"
+    assert classify(_summary(coverage_final=0.92), tmp_path, cfg) == "gate shut on an undetected keypoint"
+    assert classify(_summary(coverage_final=0.85, fabric="tshirt"), tmp_path, cfg) == "gate shut on an undetected keypoint"
     barred = {"provenance": {"config": {"unfold": {"policy": {"s2": 0.8}, "flat_gate": {"min_coverage": {"towel": 0.9}}}}}}
     assert classify(_summary(coverage_final=0.85, **barred), tmp_path, cfg) == "other"  # below the towel's bar
     flings = [{"executed": True, "phase": "unfold", "primitive": "fling"}] * 3
@@ -43,7 +44,7 @@ def test_a_towel_corner_folded_under_is_found_in_the_final_nodes():
 
 def test_census_counts_and_renders(tmp_path, capsys):
     d = tmp_path / "trials" / "multi"
-    for seed, s in ((2000, _summary(folded=True)), (2001, _summary(coverage_final=0.85))):
+    for seed, s in ((2000, _summary(folded=True)), (2001, _summary(coverage_final=0.95))):
         (d / f"seed-{seed}").mkdir(parents=True)
         (d / f"seed-{seed}" / "summary.json").write_text(json.dumps(s))
     result = census([(2000, d / "seed-2000"), (2001, d / "seed-2001"), (2002, d / "seed-2002")], CensusConfig())
