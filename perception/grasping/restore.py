@@ -58,8 +58,11 @@ class RestoreConfig:
     min_hold_separation_px: float = 60.0  # the two arms' grasps (the validity check wants 0.17 m)
     max_residual_m: float = 0.06  # registration (perception.registration.register)
     # Outline registration: below this IoU of the placed flat mask with the cloth, the cloth is too
-    # far from flat for its uncovered parts to mean anything (a crumpled pile).
-    min_outline_iou: float = 0.5
+    # far from flat for its uncovered parts to mean anything. At 0.5 the restore acted on crumpled
+    # T-shirts lying at coverage 0.70-0.75 and lost 0.07-0.52 per action (development seeds 2000,
+    # 2001: the pinch took a body still folded and the carry dragged the shirt); a sleeve folded
+    # over a flat body registers at 0.86-0.90.
+    min_outline_iou: float = 0.8
     min_part_area_m2: float = 0.008  # uncovered outline parts smaller than this are edge noise
     use_keypoints: bool = True
     # A part's place can lie outside both arms' reach (a flat sleeve's cuff comes within 0.23 m of
@@ -70,7 +73,8 @@ class RestoreConfig:
     # lift_range_m), so a flap turns back over its fold like a page instead of being dragged
     # flat across the cloth under it; None: the caller's default lift.
     lift_fraction: float | None = 0.5
-    lift_range_m: tuple[float, float] = (0.05, 0.15)
+    # At most 0.08: lifted 0.15 m, a pick that caught the body lifted the whole shirt (0.728 -> 0.210).
+    lift_range_m: tuple[float, float] = (0.05, 0.08)
     # After a restore loses more than max_loss coverage, restores sit out the next
     # cooldown_actions actions (trees.grasps.restore_cooling): on a crumpled shirt whose body is
     # not flat, restore drags lost 0.02-0.09 each in a row (development seed 2000).

@@ -30,9 +30,11 @@ def _towel_scene(folded: bool):
 
 
 ON = BodyInPlaceConfig(enabled=True)
+# the scene's towel is folded by a third (IoU ~0.67): below the default bar of a nearly flat cloth
+LOOSE = RestoreConfig(min_outline_iou=0.5)
 
 
-def _choose(frame, template, coverage, rng_seed=0, body_cfg=ON, restore=RestoreConfig()):
+def _choose(frame, template, coverage, rng_seed=0, body_cfg=ON, restore=LOOSE):
     py_trees.blackboard.Blackboard.clear()
     bb = py_trees.blackboard.Client(name="test")
     for k in (OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_FRAME_KEY, OBS_MASK_KEY):
@@ -152,9 +154,15 @@ def test_while_cooling_a_folded_towel_gets_eq3s_fling_back():
         b2.set(OBS_FRAME_KEY, frame)
         b2.set(OBS_MASK_KEY, frame.rgb[..., 0] > 150)
         leaf = ChoosePrimitive("choose", (), np.random.default_rng(0), PrimitivePolicyConfig(),
-                               body_in_place=ON, restore=RestoreConfig())
+                               body_in_place=ON, restore=LOOSE)
         leaf.setup(flat_template=template)
         leaf.tick_once()
         return py_trees.blackboard.Blackboard.get(PRIMITIVE_KEY)
     choice = choose_with_log()  # the last restore went 0.70 -> 0.60
     assert choice.primitive == "fling" and not choice.body_in_place
+
+
+def test_by_default_the_restore_leaves_a_cloth_this_far_from_flat_alone():
+    frame, template = _towel_scene(folded=True)
+    choice = _choose(frame, template, coverage=0.6, restore=RestoreConfig())
+    assert choice.primitive == "fling" and not choice.restore_drag
