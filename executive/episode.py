@@ -138,6 +138,11 @@ def _run(options, perception, services, cell, setup_wall_s) -> int:
         "action_log": [asdict(r) for r in rows], "files": files,
     }
     write_summary(summary, out / "summary.json")
+    try:  # the page is for people to look at: failing to draw it must not fail the episode
+        from executive.html_report import write_report
+        write_report(out)
+    except Exception as e:  # noqa: BLE001
+        emit(f"report.html not written: {e!r}")
 
     def fmt(c):
         return "?" if c is None else f"{c:.3f}"

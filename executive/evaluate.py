@@ -426,6 +426,11 @@ def main(argv: list[str] | None = None) -> int:
     table = markdown_table(stats, meta, a.after)
     (out / "results.md").write_text(table)
     plot_curves(stats, out / "coverage_per_action.png", f"{a.fabric} from {a.init}: mean coverage per action")
+    try:  # also writes the report of any trial that lacks one (trials resumed from before)
+        from executive.html_report import write_table_report
+        write_table_report(out)
+    except Exception as e:  # noqa: BLE001
+        print(f"report.html not written: {e!r}", file=sys.stderr)
     print(table)
     return 0
 
