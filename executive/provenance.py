@@ -50,6 +50,13 @@ def git_state(repo: Path = REPO_ROOT) -> dict:
     return {"commit": head.strip(), "dirty": None if status is None else bool(status.strip())}
 
 
+# The code a process runs is what was on disk when it imported it, not HEAD when a record is
+# written: an evaluation worker runs trial after trial for an hour while commits land, and its
+# records named the commit at each trial's end. Taken once, when this module is imported (by the
+# executive, before any trial runs).
+CODE_AT_IMPORT = git_state()
+
+
 def portable_path(path: Path | str, repo: Path = REPO_ROOT) -> str:
     """``path`` relative to ``repo`` (posix separators) when it lies inside it, else its file name."""
     p = Path(path)
@@ -125,8 +132,9 @@ def describe(config, argv: Sequence[str], program: str, seeds: Iterable[int],
     ``Verbatim`` dict, so ``executive.report.write_summary`` writes it whole."""
     seeds = [int(s) for s in seeds]
     args = portable_argv(argv, repo)
+    state = CODE_AT_IMPORT if Path(repo) == REPO_ROOT else git_state(repo)
     return Verbatim({
-        **git_state(repo),
+        **state,
         "command": " ".join(["python", "-m", program, *args]),
         "argv": args,
         "seeds": seeds,

@@ -183,3 +183,12 @@ def test_run_summary_carries_the_provenance(tmp_path):
     assert_every_field(config, block["config"])
     assert str(tmp_path) not in json.dumps(block)  # no machine paths
     assert block["argv"][-4:] == ["--keypoint-weights", "unet.pt", "--out", "run"]
+
+
+def test_a_record_names_the_code_the_process_imported_not_head_when_it_is_written(monkeypatch):
+    import executive.provenance as prov
+    from trees.config import TreeConfig
+
+    monkeypatch.setattr(prov, "git_state", lambda repo=prov.REPO_ROOT: {"commit": "later", "dirty": False})
+    block = prov.describe(TreeConfig(), [], "executive.run", [2000], {})
+    assert block["commit"] == prov.CODE_AT_IMPORT["commit"] != "later"
