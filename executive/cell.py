@@ -32,6 +32,9 @@ class CellRequest:
     # Start from the cloth nodes saved in this .npz (a run folder's cloth_NN.npz) instead of the
     # seeded ``init`` state: replays one moment of an episode.
     init_file: object = None
+    # skills.monitor.MonitorConfig.mode for every executed control step: "enforce" stops both arms
+    # and fails the skill on a joint-limit or clearance violation, "record" only counts, "off"
+    monitor: str = "enforce"
 
 
 @dataclass(frozen=True)
@@ -108,6 +111,7 @@ def build_sim_cell(request: CellRequest, perception: PerceptionKit) -> Cell:
     from sim.garments import TowelSpec, TShirtSpec
     from sim.world import PybulletWorld, WorldConfig
     from sim.states import InitialStates
+    from skills.monitor import MonitorConfig, MonitoredBackend
 
     try:
         from kinematics.clearance import ClearanceChecker
@@ -141,17 +145,20 @@ def build_sim_cell(request: CellRequest, perception: PerceptionKit) -> Cell:
             state = InitialStates().apply(world, request.init, request.seed)
         dual_arm = world.dual_arm
         ik = DlsIK(dual_arm)
-        kwargs = {"backend": world, "ik": ik, "planner": TrajectoryPlanner(dual_arm, ik=ik), "dual_arm": dual_arm,
+        # its own clearance checker: the planner's is not to be shared across callers
+        backend = MonitoredBackend(world, dual_arm, clearance=ClearanceChecker(dual_arm),
+                                   config=MonitorConfig(mode=request.monitor))
+        kwargs = {"backend": backend, "ik": ik, "planner": TrajectoryPlanner(dual_arm, ik=ik), "dual_arm": dual_arm,
                   "clearance": ClearanceChecker(dual_arm), "coverage": coverage, "flat_template": template}
     except BaseException:
         world.close()
         raise
-    return Cell(backend=world, setup_kwargs=kwargs,
+    return Cell(backend=backend, setup_kwargs=kwargs,
                 calibration=Calibration(coverage.flat_px, d0, source, template.source),
                 initial_state={"name": state.name, "seed": state.seed, "mesh_coverage": state.coverage,
                                "from_cache": state.from_cache},
-                ground_truth_coverage=world.mesh_coverage, judge_fold=lambda: _judge(world), save_ground_truth=lambda path: _save_nodes(world, path),
-                close=world.close)
+                ground_truth_coverage=world.mesh_coverage, judge_fold=lambda: _judge(world),
+                save_ground_truth=lambda path: _save_nodes(world, path), close=world.close)
 
 
 def _state_from_file(world, path):

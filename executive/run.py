@@ -109,6 +109,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "flat bar of 0.9), no stall-escape fling, no quasi-static override when the body lies "
                         "registered in place, Eq. 4 drags whenever d_ss < d0 (no 10 %% tolerance) (all four "
                         "are our additions, on by default)")
+    p.add_argument("--monitor", choices=("enforce", "record", "off"), default="enforce",
+                   help="the motion monitor on every executed control step (joint position, velocity, "
+                        "acceleration limits and clearance): enforce stops both arms and fails the skill, record "
+                        "only counts (the summary's motion_monitor)")
     p.add_argument("--no-restore", action="store_true",
                    help="quasi-static candidates from the mask outline only, without the ones that carry a "
                         "misplaced part to its place on the registered flat template (the baseline)")
@@ -140,6 +144,7 @@ class RunOptions:
     grasp_weights: Path | None = None
     park: str = "retract"
     init_file: Path | None = None
+    monitor: str = "enforce"
     argv: tuple[str, ...] = ()  # the command line, for the summary's provenance
 
 
@@ -174,7 +179,7 @@ def parse_options(argv: list[str] | None) -> RunOptions:
 
     keypoint_weights = keypoint_weights_option(a.keypoint_weights, a.heuristic_keypoints)
     return RunOptions(a.tree, fabric, a.init, a.seed, out, a.gui, a.dump_only, config, keypoint_weights,
-                      a.grasp_weights, a.park, argv=argv, init_file=a.init_file)
+                      a.grasp_weights, a.park, argv=argv, init_file=a.init_file, monitor=a.monitor)
 
 
 @dataclass(frozen=True)
@@ -197,7 +202,7 @@ def _default_cell(options: RunOptions, perception):
     from executive.cell import CellRequest, build_sim_cell
 
     return build_sim_cell(CellRequest(options.fabric, options.init, options.seed, options.gui, options.park,
-                                      options.init_file),
+                                      options.init_file, options.monitor),
                           perception)
 
 

@@ -43,3 +43,6 @@ def test_fold_towel_from_mild_dry_run(tmp_path):
     for row in summary["action_log"]:
         assert (out / row["image"]).exists()
     assert (rc == 0) == (summary["status"] == "SUCCESS")
+    # The motion monitor checked every executed control step and found nothing.
+    monitor = summary["motion_monitor"]
+    assert monitor["mode"] == "enforce" and monitor["steps_checked"] > 100 and monitor["violations"] == 0
