@@ -86,6 +86,11 @@ class RestoreConfig:
     # (sleeve_over, development seed 2000: 0.901 -> 0.868, as a flap 0.901 -> 0.936), and the one
     # truly rolled edge tried did not unroll when dragged (0.638 -> 0.636).
     bunched_height_m: float | None = None
+    # The primitives the restore proposes for. Pick & drag only: a restore pick & place, lifting
+    # what the pinch caught, took the whole towel or shirt when that was the layer under the part
+    # (census, development seeds: towel 0.832 -> 0.583, T-shirt 0.728 -> 0.210); dragged with the
+    # body pinned, the same parts gained or lost a little (towel +0.062 .. -0.051).
+    primitives: tuple[str, ...] = ("pick_drag",)
 
     def __post_init__(self):
         for n in ("min_offset_m", "min_body_offset_m", "min_hold_separation_px", "max_residual_m",
@@ -93,6 +98,9 @@ class RestoreConfig:
             v = getattr(self, n)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise ConfigError(f"RestoreConfig.{n} must be positive, got {v!r}")
+        bad = [p for p in self.primitives if p not in ("pick_place", "pick_drag")]
+        if bad:
+            raise ConfigError(f"RestoreConfig.primitives: the restore proposes pick_place and pick_drag only, got {bad}")
 
 
 def _on_cloth(mask: np.ndarray, p: np.ndarray) -> bool:
@@ -213,7 +221,7 @@ class RestorePlanner:
 
     def candidates(self, frame: RGBDFrame, mask: np.ndarray, primitive: str,
                    keypoints: KeypointSet | None = None) -> list[GraspAction]:
-        if primitive not in ("pick_place", "pick_drag"):
+        if primitive not in self.config.primitives:
             return []
         mask = np.asarray(mask, dtype=bool)
         out = []

@@ -1,7 +1,7 @@
 """perception.grasping.restore: the chosen targets on synthetic masks and keypoints."""
 import numpy as np
 
-from perception.grasping.restore import RestorePlanner
+from perception.grasping.restore import RestoreConfig, RestorePlanner
 from perception.keypoints.base import Keypoint, KeypointSet
 from perception.registration import FlatTemplate
 from perception.synthetic import keypoints_px, overhead_camera, render_flat_frame, tshirt_outline
@@ -33,7 +33,8 @@ def test_a_flat_shirt_needs_no_restore():
 
 def test_pick_place_carries_the_folded_cuff_to_its_flat_place():
     frame, mask, kps, template, flat_px = _scene(fold_left=True)
-    (best, *_) = RestorePlanner(template).candidates(frame, mask, "pick_place", kps)
+    both = RestoreConfig(primitives=("pick_place", "pick_drag"))
+    (best, *_) = RestorePlanner(template, both).candidates(frame, mask, "pick_place", kps)
     pick = np.array(best.center_px)
     place = pick + best.width_px * np.array([np.cos(best.angle_rad), np.sin(best.angle_rad)])
     assert np.linalg.norm(pick - kps.uv("left_sleeve")) < 8.0
@@ -58,3 +59,9 @@ def test_pick_drag_pins_the_body_away_from_the_sleeve_and_drags_the_cuff_home():
 def test_fling_gets_no_restore_candidates():
     frame, mask, kps, template, _ = _scene(fold_left=True)
     assert RestorePlanner(template).candidates(frame, mask, "fling", kps) == []
+
+
+def test_by_default_the_restore_only_drags():
+    frame, mask, kps, template, _ = _scene(fold_left=True)
+    assert RestorePlanner(template).candidates(frame, mask, "pick_place", kps) == []
+    assert RestorePlanner(template).candidates(frame, mask, "pick_drag", kps)
