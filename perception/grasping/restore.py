@@ -210,7 +210,11 @@ class RestorePlanner:
             for m in misplacements(reg, self.config.min_part_area_m2, bunched_height_m=self.config.bunched_height_m):
                 out.append(RestoreTarget(to_px(m.pick_m), to_px(m.target_m), _VALUE_OUTLINE + m.area_m2, m.kind,
                                          outline_map))
-        if self.config.use_keypoints and keypoints is not None and keypoints.fabric == self.template.fabric:
+        # Keypoints alone only where there is no outline to say the cloth lies nearly flat: on
+        # crumpled shirts at coverage 0.67-0.77 their drags moved coverage by +0.049 .. -0.133.
+        near_flat = reg is not None or self.template.outline_m is None
+        if (self.config.use_keypoints and near_flat and keypoints is not None
+                and keypoints.fabric == self.template.fabric):
             kreg = register(self.template, keypoints, cam, self.config.max_residual_m)
             if kreg is not None:
                 def kp_map(p_m, kreg=kreg):
