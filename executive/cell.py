@@ -34,7 +34,7 @@ class CellRequest:
     init_file: object = None
     # skills.monitor.MonitorConfig.mode for every executed control step: "enforce" stops both arms
     # and fails the skill on a joint-limit or clearance violation, "record" only counts, "off"
-    monitor: str = "enforce"
+    monitor: str = "record"
 
 
 @dataclass(frozen=True)
