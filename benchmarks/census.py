@@ -161,7 +161,9 @@ def census(trials: list[tuple[int, Path]], cfg: CensusConfig) -> dict:
 def markdown(result: dict, meta: dict) -> str:
     n = len(result["folded"]) + sum(len(v) for v in result["causes"].values())
     lines = [f"# Failure census: {meta['tree']} from {meta['init']}, {n} {meta['split']} seeds", "",
-             f"Command: `{meta['command']}`", "", f"Commit: `{meta.get('commit')}`", "",
+             f"Command: `{meta['command']}`", "",
+             f"Commit: `{meta.get('commit')}`" if meta.get("commit") else
+             "Commits the trials recorded: " + ", ".join(f"`{c[:8]}`" for c in meta.get("trial_commits", [])), "",
              "| cause | episodes | seeds |", "|---|---|---|",
              f"| folded | {len(result['folded'])} | {', '.join(map(str, result['folded']))} |"]
     for c in CAUSES:
@@ -220,13 +222,18 @@ def main(argv: list[str] | None = None) -> int:
     trials = [(s, trial_root / f"seed-{s}") for s in seeds]
     cfg = CensusConfig()
     result = census(trials, cfg)
-    commit = None
-    first = trial_root / f"seed-{seeds[0]}" / "summary.json"
-    if first.exists():
-        commit = (json.loads(first.read_text()).get("provenance") or {}).get("commit")
+    from executive.provenance import portable_argv
+
+    commits = []
+    for s in seeds:
+        p = trial_root / f"seed-{s}" / "summary.json"
+        c = (json.loads(p.read_text()).get("provenance") or {}).get("commit") if p.exists() else None
+        if c is not None and c not in commits:
+            commits.append(c)
     meta = {"tree": f"fold_{a.fabric}", "fabric": a.fabric, "init": a.init, "seeds": seeds,
-            "split": split_of_all(seeds), "commit": commit,
-            "command": "python -m benchmarks.census " + " ".join(argv)}
+            "split": split_of_all(seeds), "commit": commits[0] if len(commits) == 1 else None,
+            "trial_commits": commits,
+            "command": "python -m benchmarks.census " + " ".join(portable_argv(argv))}
     for cause, ss in result["causes"].items():
         for s in ss:
             d = trial_root / f"seed-{s}"
