@@ -117,7 +117,7 @@ def _done(out, policy, seeds, commit="c0ffee"):
 def test_evaluation_split_records_its_seeds_commit_and_provenance(tmp_path):
     from dataclasses import fields
 
-    from executive.provenance import describe, git_state
+    from executive.provenance import CODE_AT_IMPORT, describe
     from trees.config import TreeConfig
 
     _done(tmp_path, "pp", range(9000, 9025))
@@ -125,7 +125,7 @@ def test_evaluation_split_records_its_seeds_commit_and_provenance(tmp_path):
                  "--heuristic-keypoints", "--out", str(tmp_path)]) == 0
     meta = json.loads((tmp_path / "results.json").read_text())["meta"]
     assert meta["seeds"] == list(range(9000, 9025)) and meta["seed_split"] == "evaluation"
-    assert meta["commit"] == git_state()["commit"] and meta["dirty"] == git_state()["dirty"]
+    assert meta["commit"] == CODE_AT_IMPORT["commit"] and meta["dirty"] == CODE_AT_IMPORT["dirty"]
     assert meta["trial_commits"] == ["c0ffee"] and meta["weights"] == {}
     prov = meta["provenance"]
     assert set(prov) == set(describe(TreeConfig(), [], "executive.run", [], {}))  # a run's shape
