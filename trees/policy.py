@@ -228,6 +228,8 @@ class ChoosePrimitive(py_trees.behaviour.Behaviour):
         log = self.bb.get(ACTION_LOG_KEY) if self.bb.exists(ACTION_LOG_KEY) else ()
         if stalled(log, coverage, StallEscapeConfig(window=cfg.max_restores_in_row, min_gain=cfg.min_gain)):
             return False
+        if self.restore.template.fabric not in self.restore.config.fabrics:
+            return False
         reg = self.restore.outline(frame, self.bb.get(OBS_MASK_KEY))
         if reg is None or reg.iou < cfg.min_outline_iou:
             return False

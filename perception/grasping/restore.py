@@ -91,6 +91,11 @@ class RestoreConfig:
     # (census, development seeds: towel 0.832 -> 0.583, T-shirt 0.728 -> 0.210); dragged with the
     # body pinned, the same parts gained or lost a little (towel +0.062 .. -0.051).
     primitives: tuple[str, ...] = ("pick_drag",)
+    # The garments it acts on. The T-shirt: on a sleeve folded over a flat body it ends above the
+    # outline policy on 3 of 4 development seeds (docs/results/tshirt-sleeve-over-restore-ab). Not
+    # the towel: in the crumpled-towel census its drags moved coverage by -0.051 .. +0.062, mean
+    # -0.015 over nine, and folded towels stayed 2 of 5 (docs/results/census-towel-crumpled).
+    fabrics: tuple[str, ...] = ("tshirt",)
 
     def __post_init__(self):
         for n in ("min_offset_m", "min_body_offset_m", "min_hold_separation_px", "max_residual_m",
@@ -196,7 +201,9 @@ class RestorePlanner:
         return reg if reg is not None and reg.iou >= self.config.min_outline_iou else None
 
     def targets(self, frame: RGBDFrame, mask: np.ndarray, keypoints: KeypointSet | None) -> list[RestoreTarget]:
-        """Every misplaced part found, best first."""
+        """Every misplaced part found, best first (none for a garment not in ``config.fabrics``)."""
+        if self.template.fabric not in self.config.fabrics:
+            return []
         cam = frame.camera
         out = []
 

@@ -31,7 +31,7 @@ def _towel_scene(folded: bool):
 
 ON = BodyInPlaceConfig(enabled=True)
 # the scene's towel is folded by a third (IoU ~0.67): below the default bar of a nearly flat cloth
-LOOSE = RestoreConfig(min_outline_iou=0.5)
+LOOSE = RestoreConfig(min_outline_iou=0.5, fabrics=("towel", "tshirt"))
 
 
 def _choose(frame, template, coverage, rng_seed=0, body_cfg=ON, restore=LOOSE):
@@ -107,7 +107,7 @@ def test_a_restore_choice_without_a_valid_restore_candidate_goes_back_to_eq3():
     bb.set(OBS_COVERAGE_KEY, 0.6)
     drawn = PrimitiveChoice("pick_drag", 0.6, 0.99, body_in_place=True, restore_drag=True)
     bb.set(PRIMITIVE_KEY, drawn)
-    leaf = ChooseGrasps("grasps", _Outline(), k=3, restore_config=RestoreConfig())
+    leaf = ChooseGrasps("grasps", _Outline(), k=3, restore_config=LOOSE)
     leaf.setup(flat_template=template)
     leaf.tick_once()
     got = py_trees.blackboard.Blackboard.get(PRIMITIVE_KEY)
@@ -164,5 +164,11 @@ def test_while_cooling_a_folded_towel_gets_eq3s_fling_back():
 
 def test_by_default_the_restore_leaves_a_cloth_this_far_from_flat_alone():
     frame, template = _towel_scene(folded=True)
-    choice = _choose(frame, template, coverage=0.6, restore=RestoreConfig())
+    choice = _choose(frame, template, coverage=0.6, restore=RestoreConfig(fabrics=("towel",)))
+    assert choice.primitive == "fling" and not choice.restore_drag
+
+
+def test_by_default_the_restore_leaves_the_towel_alone():
+    frame, template = _towel_scene(folded=True)
+    choice = _choose(frame, template, coverage=0.6, restore=RestoreConfig(min_outline_iou=0.5))
     assert choice.primitive == "fling" and not choice.restore_drag
