@@ -51,13 +51,22 @@ def plan_pick_drag(motion: MotionPlanner, inputs: SkillInputs, cfg: PickDragConf
     if np.linalg.norm(away) < 1e-6:
         raise InvalidSkillInput("the drag point is at the mask centre: no direction to drag in")
     away /= np.linalg.norm(away)
+    return _plan_drag(motion, inputs, params, grasp, cfg, holder, dragger, away, cfg.drag_distance_m,
+                      cfg.min_drag_distance_m)
 
+
+def _plan_drag(motion: MotionPlanner, inputs: SkillInputs, params: LineGraspParams, grasp: dict,
+               cfg: PickDragConfig, holder: str, dragger: str, direction: np.ndarray, distance_m: float,
+               min_distance_m: float) -> PickDragPlan:
+    """Both arms grasp; the dragger drags along ``direction`` as far as it reaches, from
+    ``distance_m`` down to ``min_distance_m`` in 5 cm steps (the holder never moves)."""
+    da = motion.dual_arm
+    start = grasp[dragger][1]
     poses = {arm: Pose(pt, da.grasp_rotation(arm, params.wrist_rad)) for arm, (_, pt) in grasp.items()}
     got = approach_and_grasp(motion, inputs.q_start_rad, poses, cfg.grasp)
-    # Longest drag the dragging arm reaches, shortening in 5 cm steps (the holder never moves).
-    last_miss, q_drag, target, d = None, None, None, cfg.drag_distance_m
-    while d >= cfg.min_drag_distance_m - 1e-9:
-        target = np.array([*(start[:2] + d * away), start[2] + cfg.drag_lift_m])
+    last_miss, q_drag, target, d = None, None, None, distance_m
+    while d >= min_distance_m - 1e-9:
+        target = np.array([*(start[:2] + d * direction), start[2] + cfg.drag_lift_m])
         try:
             (q_drag,) = motion.chain(got.q_end_rad, [{dragger: Pose(target, poses[dragger].rotation)}])
             break
@@ -76,7 +85,6 @@ def _plan_drag_to(motion: MotionPlanner, inputs: SkillInputs, params: LineGraspP
     """The first grasp pins, the second is dragged to ``params.drag_to_px`` on the table (a part
     carried back to where it belongs); the drag is cut short, in 5 cm steps, where the dragging
     arm cannot reach the whole way."""
-    da = motion.dual_arm
     _, second = line_grasp_pixels(params, inputs.mask, cfg.grasp.geometry)
     dragger = min(ARMS, key=lambda a: float(np.linalg.norm(grasp[a][0] - second)))
     holder = "right" if dragger == "left" else "left"
@@ -89,22 +97,8 @@ def _plan_drag_to(motion: MotionPlanner, inputs: SkillInputs, params: LineGraspP
     if full < 1e-3:
         raise InvalidSkillInput("the drag target is where the dragged grasp already is")
     along /= full
-    poses = {arm: Pose(pt, da.grasp_rotation(arm, params.wrist_rad)) for arm, (_, pt) in grasp.items()}
-    got = approach_and_grasp(motion, inputs.q_start_rad, poses, cfg.grasp)
-    last_miss, q_drag, target, d = None, None, None, full
-    while d >= min(cfg.min_drag_distance_m, full) - 1e-9:
-        target = np.array([*(start[:2] + d * along), start[2] + cfg.drag_lift_m])
-        try:
-            (q_drag,) = motion.chain(got.q_end_rad, [{dragger: Pose(target, poses[dragger].rotation)}])
-            break
-        except UnreachablePose as e:
-            last_miss, q_drag = e, None
-            d -= 0.05
-    if q_drag is None:
-        raise last_miss
-    done = release_and_retreat(motion, q_drag, ARMS, inputs.q_start_rad, cfg.grasp, lift_m=cfg.release_lift_m)
-    phases = got.phases + [move(motion, got.q_end_rad, [q_drag], "drag"), CheckHolding(ARMS)] + done.phases
-    return PickDragPlan(phases, holder, dragger, {a: g[1] for a, g in grasp.items()}, target, float(d))
+    return _plan_drag(motion, inputs, params, grasp, cfg, holder, dragger, along, full,
+                      min(cfg.min_drag_distance_m, full))
 
 
 class PickDrag(SkillLeaf):
