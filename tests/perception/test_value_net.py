@@ -10,13 +10,7 @@ from perception.grasping.learned import LearnedGraspPolicy, ValueMapPolicy
 from perception.grasping.value_net import GraspValueNet, ValueNetConfig, load_value_net, save_value_net
 
 
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """The CI machine's two cores are shared; a second intra-op thread only spins here."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 SMALL_FCN = ValueNetConfig(backbone="fcn", base_channels=8, fcn_blocks=2, head_channels=8)
