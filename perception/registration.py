@@ -149,13 +149,6 @@ def part_offsets(template: FlatTemplate, registration: Registration, keypoints: 
     return sorted(out, key=lambda o: -o.offset_m)
 
 
-def registered_point_px(registration: Registration, camera: PinholeCamera, point_m,
-                        table_z_m: float = 0.0) -> np.ndarray:
-    """A template point (metres) mapped onto the table now, in pixels."""
-    p = registration.apply(np.asarray(point_m, float))[0]
-    return camera.project(np.array([[p[0], p[1], table_z_m]]))[0]
-
-
 # ---- the outline: the flat mask registered to the mask now ----
 
 @dataclass(frozen=True)

@@ -28,8 +28,8 @@ from kinematics.camera import RGBDFrame
 from kinematics.errors import ConfigError
 from perception.grasping.base import GraspAction
 from perception.keypoints.base import KeypointSet
-from perception.registration import (FlatTemplate, OutlineRegistration, PartOffset, mask_heights_m, mask_points_m, misplacements,
-                                     part_offsets, register, register_outline)
+from perception.registration import (FlatTemplate, OutlineRegistration, PartOffset, Registration, mask_heights_m,
+                                     mask_points_m, misplacements, part_offsets, register, register_outline)
 
 # The parts a restore may move, per fabric, each with the shoulder it hangs from (None: a body part).
 MOVABLE_PARTS: dict[str, dict[str, str | None]] = {
@@ -108,12 +108,6 @@ class RestoreConfig:
             raise ConfigError(f"RestoreConfig.primitives: the restore proposes pick_place and pick_drag only, got {bad}")
 
 
-def _on_cloth(mask: np.ndarray, p: np.ndarray) -> bool:
-    u, v = int(round(float(p[0]))), int(round(float(p[1])))
-    h, w = mask.shape
-    return 0 <= u < w and 0 <= v < h and bool(mask[v, u])
-
-
 def _onto_cloth(mask: np.ndarray, p: np.ndarray, inset_px: float, radius_px: float = 25.0) -> np.ndarray | None:
     """``p`` if it and its surroundings within ``inset_px`` are cloth, else the nearest pixel
     within ``radius_px`` that is at least ``inset_px`` inside the cloth; None if there is none."""
@@ -166,11 +160,13 @@ class RestorePlanner:
         self.config = config or RestoreConfig()
         self._outline_cache = None  # (frame and mask key, registration): one registration per observation
 
-    def misplaced(self, frame: RGBDFrame, keypoints: KeypointSet | None) -> list[PartOffset]:
-        """The movable detected parts that lie off their registered place, most misplaced first."""
+    def misplaced(self, frame: RGBDFrame, keypoints: KeypointSet | None,
+                  reg: Registration | None = None) -> list[PartOffset]:
+        """The movable detected parts that lie off their registered place, most misplaced first
+        (``reg``: the keypoint registration, when the caller has it already)."""
         if keypoints is None or keypoints.fabric != self.template.fabric:
             return []
-        reg = register(self.template, keypoints, frame.camera, self.config.max_residual_m)
+        reg = reg or register(self.template, keypoints, frame.camera, self.config.max_residual_m)
         if reg is None:
             return []
         parts = MOVABLE_PARTS.get(self.template.fabric, {})
@@ -226,7 +222,7 @@ class RestorePlanner:
             if kreg is not None:
                 def kp_map(p_m, kreg=kreg):
                     return to_px(kreg.apply(np.asarray(p_m, float))[0])
-                for o in self.misplaced(frame, keypoints):
+                for o in self.misplaced(frame, keypoints, kreg):
                     out.append(RestoreTarget(o.now_px, o.target_px, _VALUE_KEYPOINTS + o.offset_m, "moved", kp_map, o))
         return sorted(out, key=lambda t: -t.value)
 

@@ -28,7 +28,7 @@ def test_a_flat_shirt_needs_no_restore():
     frame, mask, kps, template, _ = _scene(fold_left=False)
     planner = RestorePlanner(template)
     assert planner.misplaced(frame, kps) == []
-    assert planner.candidates(frame, mask, "pick_place", kps) == []
+    assert planner.candidates(frame, mask, "pick_drag", kps) == []
 
 
 def test_pick_place_carries_the_folded_cuff_to_its_flat_place():
