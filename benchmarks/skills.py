@@ -255,13 +255,17 @@ def grasp_spread_m(world, held: dict, keypoints) -> float:
     return float(d.max())
 
 
+TSHIRT_FLING_PAIRS = {"shoulders": ("left_shoulder", "right_shoulder"), "waist": ("left_waist", "right_waist")}
+
+
 def fling_trial(garment: str, seed: int, rig: Rig | None = None, config=None,
-                prefer_long_edge: bool = False, exact_corners: bool = False) -> FlingTrial:
+                prefer_long_edge: bool = False, exact_corners: bool = False,
+                tshirt_pair: str = "shoulders") -> FlingTrial:
     """One fling from the crumpled state ``seed``: towel by two adjacent corners
     (``ranked_corner_pairs``; a covered corner at its nearest uncovered node, or with
     ``exact_corners`` the earlier oracle: uncovered corners preferred, each grasped at its own
-    position whatever lies on top), T-shirt by its
-    shoulders; ``config`` a ``FlingConfig`` (default when None)."""
+    position whatever lies on top), T-shirt by its shoulders or, with ``tshirt_pair="waist"``, its
+    hem corners; ``config`` a ``FlingConfig`` (default when None)."""
     from skills.fling import Fling
     rig = rig or make_rig(garment)
     try:
@@ -277,7 +281,7 @@ def fling_trial(garment: str, seed: int, rig: Rig | None = None, config=None,
                 points = {n: g[0] for n, g in grasps.items()}
                 pairs = ranked_corner_pairs(rig.world, prefer_long_edge, grasps)
         else:
-            points, pairs = kp, [("left_shoulder", "right_shoulder")]
+            points, pairs = kp, [TSHIRT_FLING_PAIRS[tshirt_pair]]
         held = _note_held_nodes(rig.world)
         speeds = _note_tool_speeds(rig.world)
         q0 = rig.world.joint_positions_rad()
@@ -599,6 +603,8 @@ def main(argv=None) -> None:
     ap.add_argument("--towel-grasp", choices=("uncovered", "exact"), default="uncovered",
                     help="fling: a covered towel corner grasped at its nearest uncovered node (default) or at "
                          "the corner's own position, whatever layer lies on top")
+    ap.add_argument("--tshirt-pair", choices=tuple(TSHIRT_FLING_PAIRS), default="shoulders",
+                    help="fling: the T-shirt keypoints held (their true nodes)")
     ap.add_argument("--drag-distance", type=_drag_distance_m, default=PickDragConfig().drag_distance_m,
                     help="drag: how far the dragging arm pulls (m; default the skill's)")
     ap.add_argument("--drag-grasp", choices=("sleeve", "any-layer"), default="sleeve",
@@ -626,7 +632,7 @@ def main(argv=None) -> None:
             trials = []
             for s in seeds:  # each line as its trial ends: a T-shirt trial takes ~1 min
                 t = fling_trial(garment, s, prefer_long_edge=args.towel_pair == "long-edge",
-                                exact_corners=args.towel_grasp == "exact")
+                                exact_corners=args.towel_grasp == "exact", tshirt_pair=args.tshirt_pair)
                 trials.append(t)
                 print(f"fling {garment} seed {t.seed} ({'-'.join(t.pair)}): coverage {t.coverage_before:.3f} -> {t.coverage_after:.3f} "
                       f"[{t.status} {t.reason}] stretch {t.stretch_width_m:.2f} m ({t.stretch_reason}) "

@@ -317,6 +317,10 @@ class KeypointRecallConfig:
     # ... else it moves to the nearest cloth pixel this close (fold_tshirt from flat, seed 0: the two
     # sleeve folds pulled the shoulders ~45 px inward)
     snap_radius_px: float = 60.0
+    # Towel corners still missing after that (two or more) come from the outline's rectangle, as
+    # at the unfold gate (``FlatGateConfig.outline_rectangularity``); None: not from the outline.
+    outline_rectangularity: float | None = 0.85
+    outline_agree_px: float = 15.0
 
     def __post_init__(self):
         if not (isinstance(self.moved_radius_px, (int, float)) and math.isfinite(self.moved_radius_px)

@@ -13,7 +13,7 @@ from py_trees.common import Access, Status
 
 from kinematics.errors import ConfigError, FabricFoldError
 from perception.grasping.geometric import MaskGeometry
-from perception.grasping.towel_corners import drop_interior_corners
+from perception.grasping.towel_corners import complete_from_outline, drop_interior_corners
 from perception.keypoints.base import KEYPOINT_NAMES, KeypointSet
 from perception.keypoints.ordering import missing_towel_corner
 from trees.keys import OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY
@@ -41,6 +41,13 @@ class FlatGateConfig:
     # detector marks the fold of a corner turned under: dev seed 2004 passed at 0.927 with corner4
     # ~29 px inside and its fold failed the judge). None: corners as detected.
     corner_max_inside_px: float | None = 12.0
+    # Above the bar, towel corners the detector missed (two or more) are taken from the outline's
+    # minimum-area rectangle when the mask fills at least outline_rectangularity of it and the
+    # detected corners lie within outline_agree_px of it (``towel_corners.complete_from_outline``;
+    # development seed 2008 at 0.90 had two corners detected, waited, and was flung off flat).
+    # None: not from the outline.
+    outline_rectangularity: float | None = 0.85
+    outline_agree_px: float = 15.0
 
     def __post_init__(self):
         unknown = set(self.min_coverage) - set(KEYPOINT_NAMES)
@@ -50,9 +57,9 @@ class FlatGateConfig:
         for fabric, v in self.min_coverage.items():
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 1):
                 raise ConfigError(f"FlatGateConfig.min_coverage[{fabric!r}] must be in [0, 1], got {v!r}")
-        for name in ("corner_tolerance_px", "corner_max_inside_px"):
+        for name in ("corner_tolerance_px", "corner_max_inside_px", "outline_rectangularity", "outline_agree_px"):
             v = getattr(self, name)
-            if name == "corner_max_inside_px" and v is None:
+            if name in ("corner_max_inside_px", "outline_rectangularity") and v is None:
                 continue
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"FlatGateConfig.{name} must be a number >= 0, got {v!r}")
@@ -109,6 +116,11 @@ class Unfolded(py_trees.behaviour.Behaviour):
         bar = self.flat.bar_for(getattr(keypoints, "fabric", None))
         if bar is not None and self.flat.corner_max_inside_px is not None and self.bb.exists(OBS_MASK_KEY):
             keypoints = drop_interior_corners(keypoints, self.bb.get(OBS_MASK_KEY), self.flat.corner_max_inside_px)
+        outlined = ()
+        if (bar is not None and coverage >= bar and self.flat.outline_rectangularity is not None
+                and self.bb.exists(OBS_MASK_KEY)):
+            keypoints, outlined = complete_from_outline(keypoints, self.bb.get(OBS_MASK_KEY),
+                                                        self.flat.outline_rectangularity, self.flat.outline_agree_px)
         detected = keypoints.detected
         missing = [k for k in self.needed if k not in detected]
         inferred = self._inferred(keypoints, coverage, bar) if len(missing) == 1 else None
@@ -117,7 +129,8 @@ class Unfolded(py_trees.behaviour.Behaviour):
         self.feedback_message = f"coverage {coverage:.3f} vs S2 {self.s2}" + (
             f" and flat bar {bar}" if bar is not None else "") + (
             f", missing {', '.join(missing)}" if missing else "") + (
-            f" ({inferred} reached by the cloth)" if inferred in missing else "")
+            f" ({inferred} reached by the cloth)" if inferred in missing else "") + (
+            f", {', '.join(outlined)} from the outline" if outlined else "")
         return Status.SUCCESS if is_unfolded(coverage, detected, self.s2, self.needed, bar) else Status.FAILURE
 
     def _inferred(self, keypoints, coverage: float, bar: float | None) -> str | None:

@@ -19,6 +19,7 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
+from perception.grasping.towel_corners import complete_from_outline
 from perception.keypoints.base import Keypoint, KeypointSet
 from perception.keypoints.ordering import missing_towel_corner
 from skills.params import FoldParams, PickPlaceParams
@@ -146,6 +147,11 @@ class RecallKeypoints(py_trees.behaviour.Behaviour):
         if self.config.enabled:
             merged, completed = complete_towel_corner(merged, self.bb.get(OBS_MASK_KEY), self.config)
             recalled = recalled + completed
+            if self.config.outline_rectangularity is not None:
+                merged, outlined = complete_from_outline(merged, self.bb.get(OBS_MASK_KEY),
+                                                         self.config.outline_rectangularity,
+                                                         self.config.outline_agree_px)
+                recalled = recalled + tuple(f"{n} (outline)" for n in outlined)
         self.bb.set(OBS_KEYPOINTS_KEY, merged)
         self.bb.set(RECALLED_KEY, recalled)
         self.bb.set(RECALL_MEMORY_KEY, RecallMemory(merged, len(log)))

@@ -65,8 +65,17 @@ class GeometricGraspConfig:
     # its principal axis, i.e. by the middles of its short edges, and landed folded in half
     # (development seeds 2000, 2001: 0.832 -> 0.466, 0.863 -> 0.472). None: keypoints only.
     outline_corner_rectangularity: float | None = 0.85
+    same_edge_px: float = 20.0  # an outline edge whose ends lie this near a detected edge's is that edge
+    # The T-shirt edge a fling holds first when both are detected: "waist" (the hem corners),
+    # "shoulders", or None (the wider). From crumpled, with the keypoints' true nodes as grasps,
+    # one fling by the hem corners left 0.52-0.73 (mean 0.62, 7 of 8 development seeds
+    # 2000-2007 planned) and by the shoulders 0.39-0.59 (mean 0.51, 5 of 8 planned):
+    # docs/results/tshirt-fling-edge.
+    tshirt_fling_first: str | None = "waist"
 
     def __post_init__(self):
+        if self.tshirt_fling_first not in (None, "waist", "shoulders"):
+            raise ConfigError(f"tshirt_fling_first must be 'waist', 'shoulders' or None, got {self.tshirt_fling_first!r}")
         if self.n_fling_angles < 0 or self.edge_inset_px < 0 or self.pull_px <= 0:
             raise ConfigError("n_fling_angles and edge_inset_px must be >= 0, pull_px > 0")
         if self.corner_max_inside_px is not None and not (np.isfinite(self.corner_max_inside_px)
@@ -151,7 +160,8 @@ class GeometricGraspPolicy:
         if keypoints is not None and self.config.corner_max_inside_px is not None:
             keypoints = drop_interior_corners(keypoints, geo.mask, self.config.corner_max_inside_px)
         if primitive == "fling":
-            acts = (self._fling_edges(geo, keypoints) or self._fling_outline_edges(geo, keypoints)) + self._fling(geo)
+            edges = self._fling_edges(geo, keypoints)
+            acts = edges + self._fling_outline_edges(geo, keypoints, edges) + self._fling(geo)
         elif primitive == "pick_place":
             acts = self._missing_corner_pulls(geo, keypoints) + self._pick_place(geo, self._view_centre(frame, geo))
         else:
@@ -179,7 +189,7 @@ class GeometricGraspPolicy:
         return out
 
     # ---- fling ----
-    def _fling_edges(self, geo: MaskGeometry, kps: KeypointSet | None) -> list[GraspAction]:
+    def _fling_edges(self, geo: MaskGeometry, kps: KeypointSet | None, base_value: float = 4.0) -> list[GraspAction]:
         """Flings holding both ends of one garment edge, from detected keypoints: the two
         farthest-apart points through the centre usually are diagonal corners, and a cloth flung
         by its diagonal lands as a triangle (dry-run: 0.31 -> 0.36 coverage; adjacent
@@ -198,29 +208,43 @@ class GeometricGraspPolicy:
             width = float(np.linalg.norm(pb - pa))
             if width < cfg.min_fling_width_px or not self.reachable(np.stack([pa, pb]), geo.mask.shape).all():
                 continue
-            ends.append((pa, pb, width))
+            first = {"waist": "left_waist", "shoulders": "left_shoulder"}.get(cfg.tshirt_fling_first)
+            ends.append((pa, pb, width, 1.0 if a == first else 0.0))
         if not ends:
             return []
-        wmax = max(w for _, _, w in ends)
+        wmax = max(w for _, _, w, _ in ends)
         out = []
-        for pa, pb, width in ends:
+        for pa, pb, width, bonus in ends:
             mid, d = (pa + pb) / 2, pb - pa
-            # above every centre line (bonus <= 2), the wider edge first
+            # above every centre line (bonus <= 2, value <= 3); the preferred edge, then the wider
             out.append(GraspAction("fling", (float(mid[0]), float(mid[1])), float(np.arctan2(d[1], d[0]) % np.pi),
-                                   width, 0.0, value=3.0 + width / wmax))
+                                   width, 0.0, value=base_value + bonus + width / wmax))
         return out
 
-    def _fling_outline_edges(self, geo: MaskGeometry, kps: KeypointSet | None) -> list[GraspAction]:
-        """Edge flings of an open towel whose detected corners give no edge: the outline's four
-        corners (``outline_corners``) as the keypoints, so the towel is held by one edge, not by
-        its middle."""
+    def _fling_outline_edges(self, geo: MaskGeometry, kps: KeypointSet | None,
+                             detected_edges: list[GraspAction] = ()) -> list[GraspAction]:
+        """Edge flings of an open towel from its outline's four corners (``outline_corners``), so
+        the towel is held by one edge, not by its middle: where the detected corners give no edge,
+        and after the detected edges where they give some, because those may all lie out of the
+        arms' reach (development seed 2008 at 0.90: corners 1 and 4 only, their edge along the
+        image's v axis out of reach, so the escape fling held the towel by the middles of its short
+        edges, 0.90 -> 0.51). Edges a detected one already holds are left out."""
         rect = self.config.outline_corner_rectangularity
         if kps is None or kps.fabric != "towel" or rect is None:
             return []
         stand_in = outline_corners(geo.mask, rect)
         if stand_in is None:
             return []
-        return self._fling_edges(geo, stand_in)
+        tol = self.config.same_edge_px
+        taken = [line_grasp_pixels(a) for a in detected_edges]
+        out = []
+        for a in self._fling_edges(geo, stand_in, base_value=3.0):
+            p1, p2 = line_grasp_pixels(a)
+            if any(min(max(np.linalg.norm(p1 - q1), np.linalg.norm(p2 - q2)),
+                       max(np.linalg.norm(p1 - q2), np.linalg.norm(p2 - q1))) < tol for q1, q2 in taken):
+                continue
+            out.append(a)
+        return out
 
     def _inward_on_cloth(self, geo: MaskGeometry, p: np.ndarray) -> np.ndarray | None:
         """``p`` moved ``edge_inset_px`` toward the mask centre, then further until on cloth."""

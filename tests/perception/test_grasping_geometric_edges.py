@@ -85,3 +85,41 @@ def test_a_pile_has_no_outline_corners():
     # named by the paper's rule: corner1 nearest the top-left, then clockwise on screen
     assert [tuple(np.round(c.uv(f"corner{i}"))) for i in range(1, 5)] == [(80, 60), (259, 60), (259, 179),
                                                                            (80, 179)]
+
+
+def test_outline_edges_follow_detected_edges_the_arms_cannot_reach():
+    # Corners 1 and 4 detected: their edge (the left one, along image v) is the only detected
+    # edge. Where the reach test refuses the left part of the image, the outline's edges that the
+    # arms do reach come next, before any centre line.
+    frame, mask = _scene(towel_outline(0.5, 0.35))
+    kps = _undetected(HeuristicKeypointDetector().detect(frame, mask, "towel"), "corner2", "corner3")
+    free = GeometricGraspPolicy().candidates(frame, mask, "fling", keypoints=kps, k=12)
+    assert free[0].width_px is not None and abs(np.sin(free[0].angle_rad)) > 0.9  # the detected edge
+    assert sum(a.width_px is not None for a in free) == 4  # and three outline edges, not it again
+    cols = mask.any(axis=0).nonzero()[0]
+    left_edge_u = cols.min() + 30
+
+    def reach(uv):
+        return np.asarray(uv)[:, 0] > left_edge_u
+
+    acts = GeometricGraspPolicy(reachable=reach).candidates(frame, mask, "fling", keypoints=kps, k=12)
+    edges = [a for a in acts if a.width_px is not None]
+    assert edges and acts[:len(edges)] == edges
+    assert all(min(p[0] for p in line_grasp_pixels(a)) > left_edge_u for a in edges)
+
+
+def test_tshirt_flings_hold_the_hem_corners_first_by_default():
+    from perception.synthetic import tshirt_outline
+    frame, mask = _scene(tshirt_outline())
+    kps = HeuristicKeypointDetector().detect(frame, mask, "tshirt")
+    waist = [kps.uv("left_waist"), kps.uv("right_waist")]
+    shoulders = [kps.uv("left_shoulder"), kps.uv("right_shoulder")]
+
+    def holds(a, pts):
+        p1, p2 = line_grasp_pixels(a)
+        return (_near(p1, pts[0], 15) and _near(p2, pts[1], 15)) or (_near(p1, pts[1], 15) and _near(p2, pts[0], 15))
+
+    first = GeometricGraspPolicy().candidates(frame, mask, "fling", keypoints=kps, k=12)[0]
+    assert holds(first, waist)
+    cfg = GeometricGraspConfig(tshirt_fling_first="shoulders")
+    assert holds(GeometricGraspPolicy(cfg).candidates(frame, mask, "fling", keypoints=kps, k=12)[0], shoulders)

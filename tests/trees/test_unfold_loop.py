@@ -451,3 +451,17 @@ def test_stall_escape_is_towel_only_by_default_and_not_in_baselines():
     run_tree(unfold(fabric="towel", config=cfg, leaves=fake_leaves(world2), perception=fake_perception(world2)),
              world2)
     assert skills_called(world2) == ["pick_place"] * 5
+
+
+def test_towel_gate_takes_two_missed_corners_from_a_rectangular_outline():
+    # The fake mask is a 44 x 30 px rectangle whose corners lie 2-6 px from the detected ones.
+    world = _towel_two_corners_hidden(0.92)
+    run_tree(build(world), world)
+    assert world.calls == []
+    # Below the flat bar, or with the outline off, the corners must be detected.
+    world2 = _towel_two_corners_hidden(0.85)
+    run_tree(build(world2, max_actions=2), world2)
+    assert len(world2.calls) == 2
+    world3 = _towel_two_corners_hidden(0.92)
+    run_tree(build(world3, max_actions=2, flat_gate=FlatGateConfig(outline_rectangularity=None)), world3)
+    assert len(world3.calls) == 2
