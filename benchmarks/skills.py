@@ -589,6 +589,32 @@ def _drag_distance_m(text: str) -> float:
     return v
 
 
+def _write_fling_record(args, argv, garment: str, seeds, trials: list[FlingTrial]) -> None:
+    """``results.json`` of one garment's fling trials with the provenance block every record has."""
+    import json
+    import sys
+    from dataclasses import asdict
+    from pathlib import Path
+
+    from executive.jsonable import to_plain
+    from executive.provenance import describe
+    from skills.config import FlingConfig
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    config = {"fling": to_plain(FlingConfig()), "garment": garment, "tshirt_pair": args.tshirt_pair,
+              "towel_pair": args.towel_pair, "towel_grasp": args.towel_grasp}
+    meta = describe(config, sys.argv[1:] if argv is None else argv, "benchmarks.skills", seeds, {})
+    rows = [to_plain(asdict(t)) for t in trials]
+    flung = [t.coverage_after for t in trials if t.reached_swing]
+    summary = {"mean_coverage_before": float(np.mean([t.coverage_before for t in trials])),
+               "mean_coverage_after": float(np.mean([t.coverage_after for t in trials])),
+               "flung": len(flung), "mean_coverage_after_flung": float(np.mean(flung)) if flung else None}
+    path = out / f"results-{garment}.json"
+    path.write_text(json.dumps({"meta": dict(meta), "summary": summary, "trials": rows}, indent=1) + "\n")
+    print(f"fling {garment}: wrote {path}")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description="Skill-level figures in the pybullet dry-run")
     ap.add_argument("--seeds", type=int, default=10)
@@ -603,6 +629,8 @@ def main(argv=None) -> None:
     ap.add_argument("--towel-grasp", choices=("uncovered", "exact"), default="uncovered",
                     help="fling: a covered towel corner grasped at its nearest uncovered node (default) or at "
                          "the corner's own position, whatever layer lies on top")
+    ap.add_argument("--out", default=None, help="fling: also write results.json (the trials and the provenance "
+                    "block: commit, configuration, seeds and their split, packages) into this folder")
     ap.add_argument("--tshirt-pair", choices=tuple(TSHIRT_FLING_PAIRS), default="shoulders",
                     help="fling: the T-shirt keypoints held (their true nodes)")
     ap.add_argument("--drag-distance", type=_drag_distance_m, default=PickDragConfig().drag_distance_m,
@@ -645,6 +673,8 @@ def main(argv=None) -> None:
                   f"{sum(t.reached_swing for t in trials)}/{len(trials)} reached the swing"
                   + (f" (towel pair rule: {args.towel_pair}, covered corners: {args.towel_grasp})"
                      if garment == "towel" else ""))
+            if args.out:
+                _write_fling_record(args, argv, garment, seeds, trials)
             clean = [t for t in trials if t.grasp_spread_m <= FLING_CLEAN_SPREAD_M]
             if clean:
                 print(f"fling {garment}, grasps within {FLING_CLEAN_SPREAD_M * 100:.0f} cm of the keypoints "
