@@ -43,9 +43,8 @@ class FlatGateConfig:
     corner_max_inside_px: float | None = 12.0
     # Above the bar, towel corners the detector missed (two or more) are taken from the outline's
     # minimum-area rectangle when the mask fills at least outline_rectangularity of it and the
-    # detected corners lie within outline_agree_px of it (``towel_corners.complete_from_outline``;
-    # development seed 2008 at 0.90 had two corners detected, waited, and was flung off flat).
-    # None: not from the outline.
+    # detected corners lie within outline_agree_px of it (``towel_corners.complete_from_outline``):
+    # the detector can miss two corners of an open towel. None: not from the outline.
     outline_rectangularity: float | None = 0.85
     outline_agree_px: float = 15.0
 

@@ -67,10 +67,8 @@ class GeometricGraspConfig:
     outline_corner_rectangularity: float | None = 0.85
     same_edge_px: float = 20.0  # an outline edge whose ends lie this near a detected edge's is that edge
     # The T-shirt edge a fling holds first when both are detected: "waist" (the hem corners),
-    # "shoulders", or None (the wider). From crumpled, with the keypoints' true nodes as grasps,
-    # one fling by the hem corners left 0.52-0.73 (mean 0.62, 7 of 8 development seeds
-    # 2000-2007 planned) and by the shoulders 0.39-0.59 (mean 0.51, 5 of 8 planned):
-    # docs/results/tshirt-fling-edge.
+    # "shoulders", or None (the wider). Held by the hem corners the body lands open more often
+    # (one fling from crumpled: mean coverage 0.62 against 0.51, docs/results/tshirt-fling-edge).
     tshirt_fling_first: str | None = "waist"
 
     def __post_init__(self):
@@ -225,10 +223,10 @@ class GeometricGraspPolicy:
                              detected_edges: list[GraspAction] = ()) -> list[GraspAction]:
         """Edge flings of an open towel from its outline's four corners (``outline_corners``), so
         the towel is held by one edge, not by its middle: where the detected corners give no edge,
-        and after the detected edges where they give some, because those may all lie out of the
-        arms' reach (development seed 2008 at 0.90: corners 1 and 4 only, their edge along the
-        image's v axis out of reach, so the escape fling held the towel by the middles of its short
-        edges, 0.90 -> 0.51). Edges a detected one already holds are left out."""
+        and after the detected edges where they give some, since those may all lie out of the arms'
+        reach (one detected edge along the image's v axis is: the centre line taken instead held the
+        towel by the middles of its short edges and laid it folded in half,
+        docs/results/census-towel-crumpled). Edges a detected one already holds are left out."""
         rect = self.config.outline_corner_rectangularity
         if kps is None or kps.fabric != "towel" or rect is None:
             return []

@@ -75,9 +75,8 @@ def complete_from_outline(keypoints: KeypointSet, mask: np.ndarray, min_rectangu
     its name (the outline is this towel's rectangle and the naming the detector's), and the cloth
     reaches each filled corner's box corner to within ``agree_px`` (a corner turned under cuts the
     rectangle's corner off). One missing corner is left to the parallelogram
-    (``trees.gate.cloth_reaches_missing_corner``). The detector found two corners of a towel lying
-    open at 0.90 (development seed 2008, a quarter turn from the flat pose: corners 2 and 3 below
-    threshold), and the gate waited for them."""
+    (``trees.gate.cloth_reaches_missing_corner``). The detector can miss two corners of a towel
+    lying open a quarter turn from its flat pose, and the gate would wait for them."""
     if keypoints.fabric != "towel":
         return keypoints, ()
     detected = [k for k in keypoints.keypoints if k.visible and k.name in TOWEL_CORNERS]
