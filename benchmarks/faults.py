@@ -12,7 +12,9 @@ in 2-8; a slip's grippers; a bad frame's kind). Prints per fault type:
   written, a failure reason when it failed, both grippers open, the arms still, no traceback;
 - ``crashed``: an exception escaped ``executive.run.main``, another exit code, or no summary;
 - ``hung``: the episode did not end within ``--episode-timeout`` wall seconds;
-- ``detected``: the episode's record names the fault (a failed action's or the episode's reason).
+- ``detected``: the episode's record names the fault: a failed action's or the episode's reason,
+  or, in its trace, an action's failure category (a skill that stopped short) or a frame fault an
+  observation met (``trees.observe``'s ``/observation/frame_faults``, recovered ones included).
 
 Writes ``results.json`` (``rows``: fault type -> those counts, ``runs``: one record per episode,
 ``meta``) and ``results.md`` into ``--out``.
@@ -41,14 +43,17 @@ from pathlib import Path
 from executive.faults import FaultSchedule, FaultType, FaultyBackend
 from executive.loop import watchdog_defaults
 from executive.seeds import development_seeds, split_of_all
+from skills.errors import FailureCategory
+from trees.keys import ACTION_LOG_KEY
+from trees.observe import OBS_FRAME_FAULTS_KEY
 
 DEFAULT_OUT = Path("docs") / "results" / "faults"
 COLUMNS = ("injected", "recovered", "clean_end", "crashed", "hung", "detected")
-# What in an episode's record names each fault (the reasons the responses give).
+# What in an episode's reasons names each fault (the words the responses give).
 SIGNATURES = {
     FaultType.SLIP: ("lost the cloth", "no cloth grasped"),
     FaultType.STOP_SHORT: ("away from the current joints",),
-    FaultType.BAD_FRAME: ("invalid pixels", "mask is empty"),
+    FaultType.BAD_FRAME: ("stale frame", "bad frame"),
     FaultType.BACKEND_EXCEPTION: ("InjectedBackendError",),
     FaultType.HUNG: ("hung: no progress",),
 }
@@ -56,12 +61,17 @@ RESPONSES = (
     "- slip: the skills' grasp checks (`CheckHolding` after a lift or drag) fail the skill, the leaf "
     "opens the grippers and goes back to where it began, and the tree observes again and goes on. A slip "
     "after a skill's last check would go unnoticed.",
-    "- stop_short: noticed only indirectly, when the skill's next trajectory does not start where the arm "
-    "stopped and the backend refuses it (the simulator does the same); a cut last motion of a skill is "
-    "not noticed at all (the gap between `injected` and `detected`).",
-    "- bad_frame: the masker rejects NaN or zero depth and an empty mask, and the observation fails the "
-    "episode with that reason; nothing captures again, so these do not recover. A stale frame (a quarter "
-    "of the draws) is not noticed: the tree acts on it and goes on, which is what `recovered` counts here.",
+    "- stop_short: a motion cut short in the middle of a skill is met by the next one, whose trajectory "
+    "no longer starts where the arm stopped: the backend refuses it (the simulator does the same) and the "
+    "skill fails. A cut last motion is met where every skill ends its motions (`skills.base.SkillLeaf`): "
+    "the arms are compared with where that trajectory ends, and past `ArrivalConfig.tolerance_rad` "
+    "(0.02 rad) the skill fails as STOPPED_SHORT with the numbers. Either way the leaf takes the arms back "
+    "to where the skill began and the tree observes again and goes on.",
+    "- bad_frame: the Observe leaf (`trees.observe`) rejects a stale frame (timestamp not newer than the "
+    "previous capture's while the backend clock moved on), most of the depth NaN or zero, the masker's "
+    "refusal and an empty mask, waits 0.1 s of backend time and captures again, up to 3 captures "
+    "(`ObserveConfig`); only then does the observation fail, with a reason naming the fault. The "
+    "injected fault spoils one capture, so the next one is good.",
     "- backend_exception: the skill leaf's guard turns it into a backend failure and the episode stops "
     "at once (a broken robot is not retried); outside a leaf's guard the tick loop ends the episode as "
     "ERROR.",
@@ -126,7 +136,27 @@ def _pybullet_services(schedule):
     return services, box, None, started
 
 
-def _named(kind: FaultType, summary: dict) -> bool:
+def _traced(trace_path: Path) -> dict:
+    """From an episode's trace.jsonl: the frame fault kinds its observations met and the failure
+    categories of its actions (the last action log)."""
+    found = {"frame_faults": set(), "categories": set()}
+    if not trace_path.exists():
+        return found
+    log = []
+    for line in trace_path.read_text().splitlines():
+        board = json.loads(line).get("blackboard", {})
+        for fault in board.get(OBS_FRAME_FAULTS_KEY) or ():
+            found["frame_faults"].add(fault.get("kind"))
+        log = board.get(ACTION_LOG_KEY, log) or log
+    found["categories"] = {r.get("category") for r in log if isinstance(r, dict)} - {"", None}
+    return found
+
+
+def _named(kind: FaultType, summary: dict, traced: dict) -> bool:
+    if kind is FaultType.BAD_FRAME and traced["frame_faults"]:
+        return True
+    if kind is FaultType.STOP_SHORT and FailureCategory.STOPPED_SHORT.value in traced["categories"]:
+        return True
     texts = [summary.get("failure_reason") or ""] + [r.get("reason") or "" for r in summary.get("action_log", [])]
     return any(sig in t for t in texts for sig in SIGNATURES[kind])
 
@@ -165,6 +195,7 @@ def run_one(index: int, seed: int, kind: FaultType, tree: str, backend_kind: str
             signal.signal(signal.SIGALRM, previous)
         summary_path = out / "summary.json"
         summary = json.loads(summary_path.read_text()) if summary_path.exists() else None
+        traced = _traced(out / "trace.jsonl")
     if backend_kind != "fake":
         backend, inner = box.get("backend"), box.get("inner")
     record["wall_s"] = time.perf_counter() - t0
@@ -186,7 +217,8 @@ def run_one(index: int, seed: int, kind: FaultType, tree: str, backend_kind: str
     after = getattr(backend, "started_at_fault", None)
     record["recovered"] = bool(log) and summary is not None and (
         summary["status"] == "SUCCESS" or (after is not None and started() > after))
-    record["detected"] = bool(log) and summary is not None and _named(kind, summary)
+    record["detected"] = bool(log) and summary is not None and _named(kind, summary, traced)
+    record["frame_faults"] = sorted(traced["frame_faults"])
     return record
 
 

@@ -10,8 +10,16 @@ opens the grippers and then, still RUNNING, lifts the tools clear and takes the 
 the skill began before the leaf returns FAILURE: left hovering over the cloth they would hide it
 from the overhead camera on the next attempt and block the next approach.
 
+Every skill's motions end in one place: ``update`` seeing the phase runner finish. There the arms
+are compared with where the skill's last motion (``PhaseRunner.last_move``) ends; farther than
+``ArrivalConfig.tolerance_rad`` on any joint (the motion was cut short, or an arm could not follow)
+fails the skill as ``StoppedShort`` (category STOPPED_SHORT, with the numbers), and the way back
+to the start follows as after any other failure. An earlier motion cut short is met by the next
+one, which starts from the measured joints: re-planned from them (``Move.replan``) or refused by
+the backend.
+
 Dependencies arrive by keyword through ``tree.setup(backend=..., ik=..., planner=...,
-dual_arm=..., clearance=...)``.
+dual_arm=..., clearance=...)``; ``arrival=ArrivalConfig(...)`` is optional.
 
 ``phase_times`` says where the skill's backend time went: one ``skills.phases.PhaseTime`` per
 phase started, the way back after a failure included; their durations add up to the result's
@@ -29,7 +37,9 @@ from kinematics.camera import RGBDFrame
 from kinematics.errors import ConfigError, FabricFoldError, PerceptionError, TrajectoryRefused, UnreachablePose
 from skills.approach import raised
 from skills.backend import ARMS, RobotBackend
-from skills.errors import BackendFailure, FailureCategory, InvalidSkillInput, SkillFailure, UnreachableGrasp
+from skills.config import ArrivalConfig
+from skills.errors import (BackendFailure, FailureCategory, InvalidSkillInput, SkillFailure, StoppedShort,
+                           UnreachableGrasp)
 from skills.motion import MotionPlanner
 from skills.params import OBS_FRAME_KEY, OBS_MASK_KEY, SKILL_RESULT_KEY, SkillResult
 from skills.phases import Move, OpenGrippers, PhaseRunner, PhaseTime
@@ -78,6 +88,7 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
         self.blackboard.register_key(key=SKILL_RESULT_KEY, access=Access.WRITE)
         self.backend: RobotBackend | None = None
         self.motion: MotionPlanner | None = None
+        self.arrival = ArrivalConfig()
         self._runner: PhaseRunner | None = None
         self._recovery: PhaseRunner | None = None
         self._backend_failed = False  # a broken backend is not asked to move again
@@ -100,6 +111,11 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
             raise ConfigError(f"skill leaf {self.name!r} needs {', '.join(missing)} passed to tree.setup(...)")
         self.backend = kwargs["backend"]
         self.motion = MotionPlanner(kwargs["dual_arm"], kwargs["ik"], kwargs["planner"], kwargs["clearance"])
+        arrival = kwargs.get("arrival")
+        if arrival is not None and not isinstance(arrival, ArrivalConfig):
+            raise ConfigError(f"skill leaf {self.name!r}: arrival must be an ArrivalConfig, "
+                              f"got {type(arrival).__name__}")
+        self.arrival = arrival or ArrivalConfig()
 
     # ---- to implement ----------------------------------------------------------------------
     def plan(self, inputs: SkillInputs) -> list:
@@ -139,6 +155,8 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
         if self._failure:
             return self._finish(False)
         running = self._guarded(self._runner.tick)
+        if not running and not self._failure:
+            self._guarded(self._check_arrival)
         self._note_phase()
         if self._failure:
             self._abort_motion()
@@ -179,6 +197,23 @@ class SkillLeaf(py_trees.behaviour.Behaviour):
         mask = bb.get(OBS_MASK_KEY) if bb.exists(OBS_MASK_KEY) else None
         q = np.asarray(self.backend.joint_positions_rad(), dtype=float).copy()
         return SkillInputs(params, frame, None if mask is None else np.asarray(mask, dtype=bool), q)
+
+    def _check_arrival(self) -> None:
+        """Raise ``StoppedShort`` when the arms are not where the skill's last motion ends."""
+        last = self._runner.last_move
+        if last is None:
+            return
+        traj = last.trajectory
+        q_end = np.asarray(traj.positions_at(traj.duration_s), dtype=float)
+        q_now = np.asarray(self.backend.joint_positions_rad(), dtype=float)
+        da = self.motion.dual_arm
+        errors, joints = {}, {}
+        for arm in ARMS:
+            diff = np.abs(q_now[da.arm_slice(arm)] - q_end[da.arm_slice(arm)])
+            errors[arm], joints[arm] = float(diff.max()), int(diff.argmax()) + 1
+        if max(errors.values()) > self.arrival.tolerance_rad:
+            raise StoppedShort(last.label, errors, joints, self.motion.tool_distance_m(q_end, q_now),
+                               self.arrival.tolerance_rad)
 
     def _fail(self, failure: SkillFailure) -> None:
         self._failure, self._category = failure.reason, failure.category

@@ -204,5 +204,21 @@ class FoldConfig:
             raise ConfigError(f"FoldConfig.arc_angles_deg must increase within (0, 180), got {self.arc_angles_deg}")
 
 
+@dataclass(frozen=True)
+class ArrivalConfig:
+    """How near to its trajectory's end a skill's last motion must leave the arms
+    (``skills.base.SkillLeaf``; a cell may pass its own as ``tree.setup(arrival=...)``)."""
+
+    # The dry-run's start tolerance (sim.world.WorldConfig.start_tolerance_rad): an arm left farther
+    # off could not start a motion planned from where the skill meant to leave it. Tracking stays far
+    # inside it: over benchmarks.skills' pick & place and fold on seed 0 and flings of towel seed 0
+    # and T-shirt seed 1 in the dry-run, 31 motions ended at most 0.0017 rad off (a fling's lay-down,
+    # cloth in hand) and every skill's last one (the retreat) 0.000 rad.
+    tolerance_rad: float = 0.02
+
+    def __post_init__(self):
+        _require_positive(self, "tolerance_rad")
+
+
 __all__ = [
-    "GraspMotionConfig", "FlingConfig", "PickPlaceConfig", "PickDragConfig", "FoldConfig"]
+    "GraspMotionConfig", "FlingConfig", "PickPlaceConfig", "PickDragConfig", "FoldConfig", "ArrivalConfig"]

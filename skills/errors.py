@@ -18,6 +18,7 @@ class FailureCategory(str, Enum):
     CLEARANCE = "clearance"
     INVALID_INPUT = "invalid input"
     BACKEND = "backend"
+    STOPPED_SHORT = "stopped short"
 
 
 class SkillFailure(FabricFoldError):
@@ -62,3 +63,22 @@ class BackendFailure(SkillFailure):
     """The robot (or simulator) itself failed while the skill ran."""
 
     category = FailureCategory.BACKEND
+
+
+class StoppedShort(SkillFailure):
+    """The arms ended a skill's last motion farther from its trajectory's end than the tolerance
+    (``skills.config.ArrivalConfig``): the motion was cut short or the arm could not follow it.
+    Not a backend failure: the arms still move, so the leaf takes them back and the tree goes on."""
+
+    category = FailureCategory.STOPPED_SHORT
+
+    def __init__(self, motion: str, errors_rad: dict[str, float], joints: dict[str, int], tool_error_m: float,
+                 tolerance_rad: float):
+        self.motion = motion
+        self.errors_rad = dict(errors_rad)  # arm -> largest joint error (rad)
+        self.joints = dict(joints)  # arm -> the joint (1-7) with that error
+        self.tool_error_m = float(tool_error_m)  # the larger tool position error
+        self.tolerance_rad = float(tolerance_rad)
+        arms = ", ".join(f"{arm} {err:.3f} rad (joint {self.joints[arm]})" for arm, err in self.errors_rad.items())
+        super().__init__(f"the arms ended {motion!r} short of its end: {arms}, tool up to "
+                         f"{self.tool_error_m * 1000:.0f} mm away; tolerance {self.tolerance_rad:.3f} rad")

@@ -190,6 +190,11 @@ class PhaseRunner:
                      for phase, (start, stepped, held) in zip(self.started, self._clock))
 
     @property
+    def last_move(self) -> Move | None:
+        """The last ``Move`` started: once the runner has finished, the skill's final motion."""
+        return next((p for p in reversed(self.started) if isinstance(p, Move)), None)
+
+    @property
     def caught_cloth(self) -> bool:
         """Whether any grasp so far caught cloth."""
         return any(r.caught_cloth for p in self.started if isinstance(p, CloseGrippers) for r in p.reports)

@@ -14,6 +14,9 @@ from executive.faults import (Fault, FaultSchedule, FaultType, FaultyBackend, In
 from executive.loop import watchdog_defaults
 from executive.run import main
 from skills.backend import ARMS, RobotBackend
+from skills.errors import FailureCategory
+from trees.keys import ACTION_LOG_KEY
+from trees.observe import OBS_FRAME_FAULTS_KEY
 
 
 @pytest.fixture
@@ -30,9 +33,10 @@ def deadline():
 
 
 def episode(tmp_path, fault, capsys, tree="unfold"):
+    faults = fault if isinstance(fault, tuple) else (fault,)
     world = FakeWorld(coverage=0.3)
     inner = MovingBackend(world)
-    backend = FaultyBackend(inner, FaultSchedule((fault,)))
+    backend = FaultyBackend(inner, FaultSchedule(faults))
     out = tmp_path / "run"
     with watchdog_defaults(stall_wall_s=0.2):
         rc = main(["--tree", tree, "--out", str(out)],
@@ -40,10 +44,18 @@ def episode(tmp_path, fault, capsys, tree="unfold"):
     err = capsys.readouterr().err
     assert "Traceback" not in err
     summary = json.loads((out / "summary.json").read_text())
-    assert [i.fault for i in backend.log] == [fault]  # it fired
+    assert [i.fault for i in backend.log] == list(faults)  # they fired
     assert not any(inner.holding.values()) and not inner.busy  # grippers open, arms still
     assert rc == (0 if summary["status"] == "SUCCESS" else 1)
     return rc, summary, backend
+
+
+def traced(tmp_path, key, every=False):
+    """A blackboard key's last value in the episode's trace.jsonl (``every``: each value it took)."""
+    values = [json.loads(line).get("blackboard", {}) for line in
+              (tmp_path / "run" / "trace.jsonl").read_text().splitlines()]
+    values = [v[key] for v in values if key in v]
+    return values if every else values[-1]
 
 
 def test_the_wrapper_is_a_robot_backend():
@@ -76,26 +88,47 @@ def test_stopping_short_refuses_the_next_motion(tmp_path, capsys, deadline):
     assert rc == 0 and summary["actions"] > 1
 
 
-@pytest.mark.xfail(strict=True, reason="a cut last motion of a skill is noticed by nothing: the arm "
-                                        "parks short and the skill reports success (issue 23's motion monitor)")
-def test_stopping_short_in_the_last_motion_is_reported(tmp_path, capsys, deadline):
+def test_stopping_short_in_the_last_motion_fails_the_skill_and_the_tree_goes_on(tmp_path, capsys, deadline):
+    # Response: at the skill's end the arms are compared with where its last trajectory ends
+    # (skills.base.SkillLeaf._check_arrival); step 45 is in the retreat, 0.1 rad before its end.
     rc, summary, _ = episode(tmp_path, Fault(FaultType.STOP_SHORT, 45), capsys)
-    assert not summary["action_log"][0]["success"]
+    first = summary["action_log"][0]
+    assert not first["success"] and "'retreat' short of its end" in first["reason"]
+    assert traced(tmp_path, ACTION_LOG_KEY)[0]["category"] == FailureCategory.STOPPED_SHORT.value
+    assert rc == 0 and summary["actions"] > 1
 
 
-@pytest.mark.parametrize("frame,words", [("nan_depth", "invalid pixels"), ("zero_depth", "invalid pixels"),
-                                         ("empty_mask", "mask is empty")])
-def test_a_bad_frame_fails_the_observation_with_the_reason(tmp_path, capsys, deadline, frame, words):
-    # Response: the masker rejects the frame and the observation fails the episode with its reason.
+def frame_faults(tmp_path) -> list[str]:
+    """The frame fault kinds the trace recorded (trees.observe's /observation/frame_faults)."""
+    kinds = []
+    for faults in traced(tmp_path, OBS_FRAME_FAULTS_KEY, every=True):
+        kinds += [f["kind"] for f in faults or () if f["kind"] not in kinds]
+    return kinds
+
+
+@pytest.mark.parametrize("frame,kind", [("nan_depth", "INVALID_DEPTH"), ("zero_depth", "INVALID_DEPTH"),
+                                        ("empty_mask", "MASK_REJECTED")])
+def test_a_bad_frame_is_captured_again_and_the_episode_goes_on(tmp_path, capsys, deadline, frame, kind):
+    # Response: Observe rejects the frame (its own depth check, or the masker's refusal) and
+    # captures again after a short wait; the next frame is good.
     rc, summary, _ = episode(tmp_path, Fault(FaultType.BAD_FRAME, 2, frame=frame), capsys)
-    assert rc == 1 and summary["status"] == "FAILURE"
-    assert "observe" in summary["failure_reason"] and words in summary["failure_reason"]
+    assert rc == 0 and summary["status"] == "SUCCESS" and summary["actions"] >= 1
+    assert frame_faults(tmp_path) == [kind]
 
 
-@pytest.mark.xfail(strict=True, reason="nothing checks that a frame is newer than the last motion")
-def test_a_stale_frame_is_rejected(tmp_path, capsys, deadline):
+def test_a_stale_frame_is_captured_again_and_the_episode_goes_on(tmp_path, capsys, deadline):
     rc, summary, _ = episode(tmp_path, Fault(FaultType.BAD_FRAME, 3, frame="stale"), capsys)
-    assert "stale" in summary["failure_reason"] or "older" in summary["failure_reason"]
+    assert rc == 0 and summary["status"] == "SUCCESS"
+    assert frame_faults(tmp_path) == ["STALE_TIMESTAMP"]
+
+
+def test_stale_frames_in_a_row_fail_the_episode_naming_the_fault(tmp_path, capsys, deadline):
+    stale = tuple(Fault(FaultType.BAD_FRAME, n, frame="stale") for n in (2, 3, 4))
+    rc, summary, _ = episode(tmp_path, stale, capsys)
+    assert rc == 1 and summary["status"] == "FAILURE"
+    reason = summary["failure_reason"]
+    assert reason.startswith("observe (after action): stale frame: overhead image unchanged since t=")
+    assert "3 captures in a row unusable" in reason
 
 
 def test_a_backend_exception_in_a_skill_stops_the_episode(tmp_path, capsys, deadline):
