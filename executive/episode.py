@@ -1,5 +1,6 @@
-"""One episode end to end: build the cell and the tree, dump the tree, tick it with the trace and
-the progress reporter attached, measure the final coverage, write the report files."""
+"""One episode end to end: build the cell and the tree, dump the tree, tick it with the trace, the
+progress reporter and the recorder (``--rerun``) attached, measure the final coverage, write the
+report files."""
 from __future__ import annotations
 
 import time
@@ -52,31 +53,38 @@ def run_episode(options, perception, services) -> int:
         return EXIT_INTERRUPTED
     setup_wall_s = time.perf_counter() - wall0
     try:
-        return _run(options, perception, services, cell, setup_wall_s)
+        with services.recorder(options, cell) as recorder:
+            return _run(options, perception, services, cell, setup_wall_s, recorder)
     finally:
         cell.close()
 
 
-def _run(options, perception, services, cell, setup_wall_s) -> int:
+def _run(options, perception, services, cell, setup_wall_s, recorder) -> int:
     emit, out, backend = services.emit, options.out_dir, cell.backend
     config = cell.tree_config(options.config, options.fabric)
     root = _build_tree(options, perception, services.leaves, config)
     dumps = write_tree_dumps(root, out)
     tree = py_trees.trees.BehaviourTree(root)
     progress = ProgressReporter(out, emit)
-    listener = progress.on_observation
-    if cell.save_ground_truth is not None:
-        def listener(count, frame, mask, coverage, keypoints):
-            progress.on_observation(count, frame, mask, coverage, keypoints)
+
+    def listener(count, frame, mask, coverage, keypoints):
+        progress.on_observation(count, frame, mask, coverage, keypoints)
+        recorder.on_observation(count, frame, mask, coverage, keypoints)
+        if cell.save_ground_truth is not None:
             # the cloth as this observation saw it: a start state for --init-file (simulator truth)
             cell.save_ground_truth(out / f"cloth_{count:02d}.npz")
+
+    def on_tick(tree):
+        progress.on_tick(tree)
+        recorder.on_tick(tree)
+
     tree.setup(observation_listener=listener, **cell.setup_kwargs)
     trace = TraceRecorder(out / "trace.jsonl", clock=backend.time_s)
     trace.attach(tree)
     emit(f"{options.tree}: {options.fabric} from {options.init} (seed {options.seed}), "
          f"initial mesh coverage {cell.initial_state.get('mesh_coverage', float('nan')):.3f}")
     try:
-        result = run_loop(tree, backend, LoopConfig(), on_tick=progress.on_tick)
+        result = run_loop(tree, backend, LoopConfig(), on_tick=on_tick)
     finally:
         trace.flush()
     if result.interrupted:
@@ -92,6 +100,7 @@ def _run(options, perception, services, cell, setup_wall_s) -> int:
     except FabricFoldError as e:  # e.g. the cloth left the camera's view: no mask to measure
         final_coverage, final_rgb, final_note = None, None, f"final measurement failed: {e}"
     progress.finish(final_coverage, final_rgb)
+    recorder.finish(final_coverage, final_rgb)
     rows = progress.rows
     initial = progress.observations.get(1, (None,))[0]
     coverages = [initial] + [r.coverage_after for r in rows] if initial is not None else []

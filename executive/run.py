@@ -5,7 +5,8 @@ per action, ``coverage.png`` and ``summary.json`` into ``--out``. Exit codes: 0 
 1 it failed (the summary says why: also a backend error no skill caught, or a backend that stopped
 making progress), 2 bad usage (unknown tree, bad option value, missing weights, a ``--garment`` file
 that is malformed or does not fit the cell, an ``--out`` that is a file or a folder that cannot be
-created or written), 130 interrupted with Ctrl-C, 143 stopped with SIGTERM.
+created or written, a ``--rerun`` path that is not a writable ``.rrd`` file or rerun-sdk not installed),
+130 interrupted with Ctrl-C, 143 stopped with SIGTERM.
 
 SIGTERM halts like Ctrl-C: the running skill cancels its motion, both grippers open, the arms
 stop, the trace is flushed and the summary written (status INTERRUPTED); then the exit code is
@@ -124,6 +125,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="quasi-static candidates from the mask outline only, without the ones that carry a "
                         "misplaced part to its place on the registered flat template (the baseline)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<tree>-<UTC time>/)")
+    p.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd",
+                   help="also record the episode for the Rerun viewer (images, mask, keypoints, grasps, joints, "
+                        "tool paths, coverage, tree statuses on the simulated clock; needs the rerun extra); "
+                        "replay with `rerun FILE.rrd`")
     p.add_argument("--gui", action="store_true", help="show the pybullet GUI")
     p.add_argument("--park", choices=("retract", "home"), default="retract",
                    help="arm pose between actions: retract (out of the overhead view) or the kinematics home")
@@ -154,6 +159,7 @@ class RunOptions:
     monitor: str = "record"
     argv: tuple[str, ...] = ()  # the command line, for the summary's provenance
     garment: object = None  # a --garment file's spec (sim.garments); None: the fabric's default garment
+    rerun: Path | None = None  # --rerun: the .rrd file to record the episode into
 
 
 def parse_options(argv: list[str] | None) -> RunOptions:
@@ -200,7 +206,8 @@ def parse_options(argv: list[str] | None) -> RunOptions:
 
     keypoint_weights = keypoint_weights_option(a.keypoint_weights, a.heuristic_keypoints)
     return RunOptions(a.tree, fabric, a.init, a.seed, out, a.gui, a.dump_only, config, keypoint_weights,
-                      a.grasp_weights, a.park, argv=argv, init_file=a.init_file, monitor=a.monitor, garment=garment)
+                      a.grasp_weights, a.park, argv=argv, init_file=a.init_file, monitor=a.monitor, garment=garment,
+                      rerun=a.rerun)
 
 
 def _check_tree_takes(tree: str, fabric: str) -> None:
@@ -211,6 +218,14 @@ def _check_tree_takes(tree: str, fabric: str) -> None:
     factory(tree)(fabric=fabric)
 
 
+def _default_recorder(options: RunOptions, cell):
+    # imported here, as the cell's parts are: rerun_log itself imports rerun-sdk only for --rerun
+    from executive.rerun_log import recorder_for
+
+    return recorder_for(options.rerun, cell.backend, cell.setup_kwargs.get("dual_arm"),
+                        name=f"{options.tree}: {options.fabric} from {options.init}, seed {options.seed}")
+
+
 @dataclass(frozen=True)
 class Services:
     """How the executive gets its parts; the defaults are the real ones, tests inject fakes."""
@@ -219,6 +234,8 @@ class Services:
     leaves: Callable[[], object] | None  # -> trees.deps.SkillLeaves (None: the tree's default)
     cell: Callable[[RunOptions, object], object]  # (options, perception) -> executive.cell.Cell
     emit: Callable[[str], None] = print
+    # (options, cell) -> executive.rerun_log.EpisodeRecorder, fed every observation and tick
+    recorder: Callable[[RunOptions, object], object] = _default_recorder
 
 
 def _default_perception(options: RunOptions):
@@ -256,6 +273,10 @@ def _main(argv, services) -> int:
         options = parse_options(argv)
         perception = services.perception(options)
         check_out_dir(options.out_dir)
+        if options.rerun is not None:
+            from executive.rerun_log import check_target
+
+            check_target(options.rerun)
     except FabricFoldError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
