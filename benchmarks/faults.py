@@ -66,7 +66,9 @@ RESPONSES = (
     "skill fails. A cut last motion is met where every skill ends its motions (`skills.base.SkillLeaf`): "
     "the arms are compared with where that trajectory ends, and past `ArrivalConfig.tolerance_rad` "
     "(0.02 rad) the skill fails as STOPPED_SHORT with the numbers. Either way the leaf takes the arms back "
-    "to where the skill began and the tree observes again and goes on.",
+    "to where the skill began and the tree observes again and goes on. A cut that leaves the arms within "
+    "the tolerance is not reported, since the next motion can start from there: on the fake, whose joints "
+    "move at 1 rad/s, a cut in a motion's last 0.02 s (the gap between `injected` and `detected`).",
     "- bad_frame: the Observe leaf (`trees.observe`) rejects a stale frame (timestamp not newer than the "
     "previous capture's while the backend clock moved on), most of the depth NaN or zero, the masker's "
     "refusal and an empty mask, waits 0.1 s of backend time and captures again, up to 3 captures "
