@@ -35,7 +35,8 @@ class LineGraspParams:
 
 @dataclass(frozen=True)
 class PickPlaceParams:
-    """One-arm pick & place; ``arm=None`` lets the skill choose the arm that reaches both better.
+    """Pick & place; ``arm=None`` lets the skill choose the arm that reaches both better; with
+    ``pick2_px`` / ``place2_px`` both arms carry one point each at the same time.
     ``lift_m`` (above the higher of pick and place) overrides the skill's configured lift: a fold
     carries its edge low so the rest of the garment is not dragged along."""
 
@@ -44,6 +45,10 @@ class PickPlaceParams:
     wrist_rad: float = 0.0
     arm: str | None = None
     lift_m: float | None = None
+    # Both arms at once: the other arm picks at pick2_px and places at place2_px while the first
+    # does its own (``arm`` is then ignored; the skill assigns arms to picks by reach).
+    pick2_px: tuple[float, float] | None = None
+    place2_px: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)

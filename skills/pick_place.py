@@ -1,4 +1,7 @@
-"""Pick & place (one arm, the one that reaches both points better): grasp, lift, carry, lower, release."""
+"""Pick & place: grasp, lift, carry, lower, release. One arm (the one that reaches both points
+better), or both at once, each carrying its own point (``PickPlaceParams.pick2_px``): an edge of
+a towel pulled out by its two ends straightens the cloth between them, where one end pulled alone
+drags a corner and leaves the wrinkle along the edge (docs/results/census-towel-crumpled)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -12,7 +15,7 @@ from skills.backend import ARMS
 from skills.base import SkillInputs, SkillLeaf
 from skills.config import PickPlaceConfig
 from skills.errors import InvalidSkillInput
-from skills.geometry import grasp_point_m, place_point_m
+from skills.geometry import assign_arms, grasp_point_m, place_point_m
 from skills.motion import MotionPlanner
 from skills.params import PickPlaceParams
 from skills.phases import CheckHolding
@@ -33,6 +36,10 @@ class PickPlacePlan:
 def plan_pick_place(motion: MotionPlanner, inputs: SkillInputs,
                     cfg: PickPlaceConfig = PickPlaceConfig()) -> PickPlacePlan:
     params: PickPlaceParams = inputs.params
+    if (params.pick2_px is None) != (params.place2_px is None):
+        raise InvalidSkillInput("a two-arm pick & place needs both pick2_px and place2_px")
+    if params.pick2_px is not None:
+        return _plan_two_arm(motion, inputs, cfg)
     if params.arm is not None and params.arm not in ARMS:
         raise InvalidSkillInput(f"arm must be one of {ARMS} or None, got {params.arm!r}")
     da = motion.dual_arm
@@ -44,10 +51,7 @@ def plan_pick_place(motion: MotionPlanner, inputs: SkillInputs,
     arm = choose_arm(motion, pick_m, places, rot, inputs.q_start_rad, arms)
     pick = Pose(pick_m, rot[arm])
     got = approach_and_grasp(motion, inputs.q_start_rad, {arm: pick}, cfg.grasp)
-    lift = cfg.lift_height_m if params.lift_m is None else params.lift_m
-    if not (np.isfinite(lift) and lift > 0):
-        raise InvalidSkillInput(f"lift_m must be positive and finite, got {params.lift_m!r}")
-    lift_z = max(pick_m[2], place_m[2]) + lift
+    lift_z = max(pick_m[2], place_m[2]) + _lift_m(params, cfg)
     up, over, down = ({arm: at_height(pick, lift_z)}, {arm: at_height(places[arm], lift_z)}, {arm: places[arm]})
     q_up, q_over, q_down = motion.chain(got.q_end_rad, [up, over, down])
     done = release_and_retreat(motion, q_down, (arm,), inputs.q_start_rad, cfg.grasp)
@@ -58,6 +62,40 @@ def plan_pick_place(motion: MotionPlanner, inputs: SkillInputs,
         move(motion, q_over, [q_down], "lower"),
     ] + done.phases
     return PickPlacePlan(phases, arm, pick_m, place_m)
+
+
+def _lift_m(params: PickPlaceParams, cfg: PickPlaceConfig) -> float:
+    lift = cfg.lift_height_m if params.lift_m is None else params.lift_m
+    if not (np.isfinite(lift) and lift > 0):
+        raise InvalidSkillInput(f"lift_m must be positive and finite, got {params.lift_m!r}")
+    return lift
+
+
+def _plan_two_arm(motion: MotionPlanner, inputs: SkillInputs, cfg: PickPlaceConfig) -> PickPlacePlan:
+    """Both arms: each grasps its pick, both lift, carry and lower together, both release."""
+    params: PickPlaceParams = inputs.params
+    da = motion.dual_arm
+    picks = np.stack([grasp_point_m(inputs.frame, p, cfg.grasp.geometry) for p in (params.pick_px, params.pick2_px)])
+    places = np.stack([place_point_m(inputs.frame, p, cfg.place_height_m) for p in (params.place_px, params.place2_px)])
+    which = assign_arms(picks, {arm: da.base_pose(arm).position_m for arm in ARMS})
+    rot = {arm: da.grasp_rotation(arm, params.wrist_rad) for arm in ARMS}
+    pick = {arm: Pose(picks[i], rot[arm]) for arm, i in which.items()}
+    place = {arm: Pose(places[i], rot[arm]) for arm, i in which.items()}
+    got = approach_and_grasp(motion, inputs.q_start_rad, pick, cfg.grasp)
+    lift_z = float(max(picks[:, 2].max(), places[:, 2].max())) + _lift_m(params, cfg)
+    up = {arm: at_height(pick[arm], lift_z) for arm in which}
+    over = {arm: at_height(place[arm], lift_z) for arm in which}
+    q_up, q_over, q_down = motion.chain(got.q_end_rad, [up, over, dict(place)])
+    arms = tuple(a for a in ARMS if a in which)
+    done = release_and_retreat(motion, q_down, arms, inputs.q_start_rad, cfg.grasp)
+    phases = got.phases + [
+        move(motion, got.q_end_rad, [q_up], "lift"),
+        CheckHolding(arms),
+        move(motion, q_up, [q_over], "carry"),
+        move(motion, q_over, [q_down], "lower"),
+    ] + done.phases
+    first = next(a for a, i in which.items() if i == 0)
+    return PickPlacePlan(phases, first, picks[0], places[0])
 
 
 def choose_arm(motion: MotionPlanner, pick_m: np.ndarray, places: dict[str, Pose], rot: dict[str, np.ndarray],

@@ -58,7 +58,12 @@ def to_skill_params(action: GraspAction, config: CandidateParamsConfig | None = 
     place = (center[0] + action.width_px * math.cos(action.angle_rad),
              center[1] + action.width_px * math.sin(action.angle_rad))
     lift = action.lift_m if action.lift_m is not None else (None if config is None else config.pick_place_lift_m)
-    return PickPlaceParams(pick_px=center, place_px=place, wrist_rad=float(action.wrist_rad), lift_m=lift)
+    pick2 = place2 = None
+    if action.pair_px is not None:  # the other arm's pick, carried by the same offset
+        pick2 = (float(action.pair_px[0]), float(action.pair_px[1]))
+        place2 = (pick2[0] + place[0] - center[0], pick2[1] + place[1] - center[1])
+    return PickPlaceParams(pick_px=center, place_px=place, wrist_rad=float(action.wrist_rad), lift_m=lift,
+                           pick2_px=pick2, place2_px=place2)
 
 
 def _grasp_key(params):

@@ -140,6 +140,8 @@ class ActionValidity:
         place_px = pick_px + action.width_px * np.array([math.cos(action.angle_rad), math.sin(action.angle_rad)])
         if not self._on_cloth(mask, pick_px):
             return ValidityVerdict(False, f"pick_place: pick pixel {np.round(pick_px, 1).tolist()} is off the cloth")
+        if action.pair_px is not None:
+            return self._check_two_arm_pick_place(frame, mask, pick_px, place_px, np.asarray(action.pair_px, float))
         pick_m = grasp_point_m(frame, pick_px, self.config.geometry)
         place_m = place_point_m(frame, place_px, self.config.place_height_m)
         misses = []
@@ -150,6 +152,27 @@ class ActionValidity:
                 return ValidityVerdict(True)
             misses.append(miss)
         return ValidityVerdict(False, "; ".join(misses))
+
+    def _check_two_arm_pick_place(self, frame, mask, pick_px, place_px, pick2_px) -> ValidityVerdict:
+        """Both picks on the cloth, each arm reaching its pick and place (arms assigned to picks as
+        the skill assigns them), and the picks far enough apart for the two grippers."""
+        cfg = self.config
+        if not self._on_cloth(mask, pick2_px):
+            return ValidityVerdict(False, f"pick_place: second pick pixel {np.round(pick2_px, 1).tolist()} is off "
+                                          f"the cloth")
+        place2_px = pick2_px + (place_px - pick_px)
+        picks = np.stack([grasp_point_m(frame, p, cfg.geometry) for p in (pick_px, pick2_px)])
+        places = np.stack([place_point_m(frame, p, cfg.place_height_m) for p in (place_px, place2_px)])
+        for arm, i in assign_arms(picks, self.bases_m).items():
+            miss = (self._ring_miss(arm, picks[i], f"pick_place: {arm} pick") or
+                    self._ring_miss(arm, places[i], f"pick_place: {arm} place"))
+            if miss:
+                return ValidityVerdict(False, miss)
+        gap = float(min(np.linalg.norm(picks[0, :2] - picks[1, :2]), np.linalg.norm(places[0, :2] - places[1, :2])))
+        if gap < cfg.min_separation_m:
+            return ValidityVerdict(False, f"pick_place: the two picks {gap:.3f} m apart "
+                                          f"(< {cfg.min_separation_m} m arm clearance)")
+        return ValidityVerdict(True)
 
 
 def filter_valid(validity: ActionValidity | None, frame, mask, actions, k: int) -> tuple[list, list[str]]:

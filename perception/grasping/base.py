@@ -25,6 +25,8 @@ class GraspAction:
     mask centre (a part carried back to its registered place, ``perception.grasping.restore``).
     ``lift_m`` (pick_place only): how high the part is carried, when the candidate knows better
     than the caller's default (a flap turned back over its fold rises with its width).
+    ``pair_px`` (pick_place only): a second pick, carried by the same offset by the other arm at
+    the same time (both ends of one edge pulled out together, ``GeometricGraspPolicy``).
     """
 
     primitive: str
@@ -36,12 +38,15 @@ class GraspAction:
     target_px: tuple[float, float] | None = None
     lift_m: float | None = None  # pick_place only: carry this high (None: the caller's default)
     source: str = ""  # who proposed it, when not the grasp policy itself (e.g. "restore")
+    pair_px: tuple[float, float] | None = None  # pick_place only: the other arm's pick, same offset
 
     def __post_init__(self):
         if self.primitive not in PRIMITIVES:
             raise ValueError(f"unknown primitive {self.primitive!r}; known: {PRIMITIVES}")
         if self.lift_m is not None and self.primitive != "pick_place":
             raise ValueError(f"lift_m is a pick_place parameter, not {self.primitive}'s")
+        if self.pair_px is not None and self.primitive != "pick_place":
+            raise ValueError(f"pair_px is a pick_place parameter, not {self.primitive}'s")
         if self.target_px is not None and self.primitive != "pick_drag":
             raise ValueError(f"target_px is a pick_drag parameter, not {self.primitive}'s")
 

@@ -70,6 +70,16 @@ class GeometricGraspConfig:
     # "shoulders", or None (the wider). Held by the hem corners the body lands open more often
     # (one fling from crumpled: mean coverage 0.62 against 0.51, docs/results/tshirt-fling-edge).
     tshirt_fling_first: str | None = "waist"
+    # Two-arm pulls of a towel lying open (its mask fills edge_pull_rectangularity of its minimum-
+    # area rectangle): both ends of one outline edge carried edge_pull_px outward along the edge's
+    # normal, so the wrinkle or pleat along that edge is pulled straight; one corner pulled alone
+    # drags the corner and leaves it (docs/results/census-towel-crumpled). Edges with more raised
+    # cloth (above edge_pull_raised_m, within edge_pull_band_px inside them) first. None: none.
+    edge_pull_px: float | None = 30.0
+    edge_pull_rectangularity: float = 0.8
+    edge_pull_inset_px: float = 8.0
+    edge_pull_band_px: float = 40.0
+    edge_pull_raised_m: float = 0.01
 
     def __post_init__(self):
         if self.tshirt_fling_first not in (None, "waist", "shoulders"):
@@ -161,7 +171,8 @@ class GeometricGraspPolicy:
             edges = self._fling_edges(geo, keypoints)
             acts = edges + self._fling_outline_edges(geo, keypoints, edges) + self._fling(geo)
         elif primitive == "pick_place":
-            acts = self._missing_corner_pulls(geo, keypoints) + self._pick_place(geo, self._view_centre(frame, geo))
+            acts = (self._missing_corner_pulls(geo, keypoints) + self._edge_pulls(frame, geo, keypoints)
+                    + self._pick_place(geo, self._view_centre(frame, geo)))
         else:
             acts = self._pick_drag(geo, keypoints)
         acts.sort(key=lambda a: -a.value)
@@ -323,6 +334,61 @@ class GeometricGraspPolicy:
             if len(chosen) >= int(2 * np.pi / cfg.min_pick_separation_rad):
                 break
         return out
+
+    def _edge_pulls(self, frame: RGBDFrame | None, geo: MaskGeometry, kps: KeypointSet | None) -> list[GraspAction]:
+        """Both ends of each outline edge of an open towel pulled out together (``edge_pull_px``),
+        ranked between the missing-corner pulls (3) and the one-arm outward pulls (<= 2)."""
+        cfg = self.config
+        if cfg.edge_pull_px is None or kps is None or kps.fabric != "towel":
+            return []
+        outline = outline_corners(geo.mask, cfg.edge_pull_rectangularity)
+        if outline is None:
+            return []
+        corners = np.stack([outline.uv(f"corner{i}") for i in range(1, 5)])
+        centre = corners.mean(axis=0)
+        raised = self._raised_points(frame, geo)
+        scored = []
+        for i in range(4):
+            a, b = corners[i], corners[(i + 1) % 4]
+            t = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
+            n = np.array([-t[1], t[0]])
+            if n @ ((a + b) / 2 - centre) < 0:
+                n = -n
+            pa, pb = (p + cfg.edge_pull_inset_px * (centre - p) / max(float(np.linalg.norm(centre - p)), 1e-9)
+                      for p in (a, b))
+            if not (geo.on_cloth(np.stack([pa, pb])).all()
+                    and self.reachable(np.stack([pa, pb, pa + cfg.edge_pull_px * n, pb + cfg.edge_pull_px * n]),
+                                       geo.mask.shape).all()):
+                continue
+            near = 0.0
+            if raised is not None and len(raised):
+                along = (raised - a) @ t
+                depth = (raised - a) @ -n
+                near = float(np.sum((along >= 0) & (along <= np.linalg.norm(b - a)) & (depth >= 0)
+                                    & (depth <= cfg.edge_pull_band_px)))
+            scored.append((near, float(np.linalg.norm(b - a)), pa, pb, n))
+        if not scored:
+            return []
+        top_near = max(x[0] for x in scored) or 1.0
+        top_len = max(x[1] for x in scored)
+        return [GraspAction("pick_place", (float(pa[0]), float(pa[1])), float(np.arctan2(n[1], n[0])),
+                            float(cfg.edge_pull_px), 0.0, value=2.4 + 0.4 * near / top_near + 0.1 * length / top_len,
+                            pair_px=(float(pb[0]), float(pb[1])))
+                for near, length, pa, pb, n in scored]
+
+    def _raised_points(self, frame: RGBDFrame | None, geo: MaskGeometry, stride_px: int = 2) -> np.ndarray | None:
+        """Pixels (u, v) of cloth standing above ``edge_pull_raised_m`` (a ridge or a layer on top),
+        from the depth image; None without one."""
+        if frame is None or frame.depth_m is None:
+            return None
+        vs, us = np.nonzero(geo.mask[::stride_px, ::stride_px])
+        uv = np.stack([us * stride_px, vs * stride_px], axis=1).astype(float)
+        d = np.asarray(frame.depth_m, float)[vs * stride_px, us * stride_px]
+        ok = np.isfinite(d) & (d > 0)
+        if not ok.any():
+            return None
+        z = frame.camera.deproject(uv[ok], d[ok])[:, 2]
+        return uv[ok][z > self.config.edge_pull_raised_m]
 
     def _missing_corner_pulls(self, geo: MaskGeometry, kps: KeypointSet | None) -> list[GraspAction]:
         """A towel whose corners were found but one: pull the cloth at the fold out to where that

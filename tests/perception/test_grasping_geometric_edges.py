@@ -123,3 +123,37 @@ def test_tshirt_flings_hold_the_hem_corners_first_by_default():
     assert holds(first, waist)
     cfg = GeometricGraspConfig(tshirt_fling_first="shoulders")
     assert holds(GeometricGraspPolicy(cfg).candidates(frame, mask, "fling", keypoints=kps, k=12)[0], shoulders)
+
+
+def test_an_open_towel_gets_two_arm_edge_pulls_ranked_above_one_arm_pulls():
+    frame, mask = _scene(towel_outline(0.5, 0.35).placed(np.deg2rad(10)))
+    kps = HeuristicKeypointDetector().detect(frame, mask, "towel")
+    corners = [kps.uv(f"corner{i}") for i in range(1, 5)]
+    acts = GeometricGraspPolicy().candidates(frame, mask, "pick_place", keypoints=kps, k=12)
+    pairs = [a for a in acts if a.pair_px is not None]
+    assert len(pairs) == 4 and acts[:4] == pairs
+    centre = np.mean(corners, axis=0)
+    for a in pairs:
+        p1, p2 = np.asarray(a.center_px), np.asarray(a.pair_px)
+        # the two ends of one edge (adjacent corners, a few px inside), pulled away from the centre
+        i = min(range(4), key=lambda j: np.linalg.norm(corners[j] - p1))
+        j = min(range(4), key=lambda j: np.linalg.norm(corners[j] - p2))
+        assert _near(corners[i], p1, 15) and _near(corners[j], p2, 15) and (i - j) % 2 == 1
+        d = np.array([np.cos(a.angle_rad), np.sin(a.angle_rad)])
+        assert d @ ((p1 + p2) / 2 - centre) > 0 and abs(d @ (p2 - p1)) < 0.05 * np.linalg.norm(p2 - p1)
+    # only for a towel, and only when switched on
+    assert not any(a.pair_px for a in GeometricGraspPolicy().candidates(frame, mask, "pick_place", k=12))
+    off = GeometricGraspPolicy(GeometricGraspConfig(edge_pull_px=None))
+    assert not any(a.pair_px for a in off.candidates(frame, mask, "pick_place", keypoints=kps, k=12))
+
+
+def test_the_edge_with_raised_cloth_beside_it_is_pulled_first():
+    frame, mask = _scene(towel_outline(0.5, 0.35))
+    kps = HeuristicKeypointDetector().detect(frame, mask, "towel")
+    vs, us = np.nonzero(mask)
+    depth = frame.depth_m.copy()
+    ridge = mask & (np.arange(mask.shape[0])[:, None] < vs.min() + 25)  # a pleat along the image's top edge
+    depth[ridge] -= 0.03
+    from dataclasses import replace
+    acts = GeometricGraspPolicy().candidates(replace(frame, depth_m=depth), mask, "pick_place", keypoints=kps, k=12)
+    assert acts[0].pair_px is not None and np.sin(acts[0].angle_rad) < -0.9  # pulled toward image -v

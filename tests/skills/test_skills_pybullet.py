@@ -112,3 +112,37 @@ def test_terminate_mid_fling_opens_both_grippers_and_leaves_the_arms_still():
         assert py_trees.blackboard.Blackboard.get(SKILL_RESULT_KEY).reason.startswith("interrupted")
     finally:
         rig.close()
+
+
+def test_two_arm_pick_place_pulls_both_ends_of_an_edge_out_together():
+    # Flat towel: both corners of the world +y edge carried 5 cm further out by both arms at once;
+    # each lands within 3 cm of its place and the edge between them goes with them.
+    from benchmarks.skills import pixel_of
+    from sim.states import InitialStates
+    from skills.params import PickPlaceParams
+    from skills.pick_place import PickPlace
+    rig = make_rig("towel")
+    try:
+        w = rig.world
+        InitialStates().apply(w, "flat", 0)
+        nodes = w.cloth_nodes_m()
+        kp = w.garment.keypoints
+        c1, c2 = nodes[kp["corner1"]].copy(), nodes[kp["corner2"]].copy()
+        inset = np.array([0.0, -0.02, 0.0])
+        out = np.array([0.0, 0.05, 0.0])
+        picks = [c1 + inset + np.array([0.02, 0, 0]), c2 + inset - np.array([0.02, 0, 0])]
+        observe(w)
+        py_trees.blackboard.Blackboard.set("/params/pp2", PickPlaceParams(
+            pixel_of(w, picks[0]), pixel_of(w, picks[0] + out), pick2_px=pixel_of(w, picks[1]),
+            place2_px=pixel_of(w, picks[1] + out), lift_m=0.03))
+        leaf = PickPlace("pick_place", "/params/pp2")
+        status, res, _ = run_leaf(leaf, rig)
+        assert status == Status.SUCCESS and res.caught_cloth, res
+        after = w.cloth_nodes_m()
+        for name, start in (("corner1", c1), ("corner2", c2)):
+            moved = after[kp[name]][:2] - start[:2]
+            assert abs(moved[1] - 0.05) < 0.03 and abs(moved[0]) < 0.03, (name, moved)
+        edge = [i for i in range(len(nodes)) if abs(nodes[i][1] - c1[1]) < 1e-6]
+        assert np.median(after[edge, 1] - nodes[edge, 1]) > 0.025  # the edge came out, not just its ends
+    finally:
+        rig.close()

@@ -209,3 +209,30 @@ def test_fallback_choice_records_what_was_drawn():
     choose.tick_once()
     assert bb.get(PRIMITIVE_KEY).primitive == "pick_place"
     assert bb.get(PRIMITIVE_KEY).fallback_from == "fling"
+
+
+def test_two_arm_pick_place_needs_both_picks_on_cloth_each_arm_in_reach_and_the_grippers_apart():
+    frame, mask = cloth(-0.25, 0.25, -0.2, 0.2)
+    up = -np.pi / 2  # image -v: world +y
+    # both ends of the top edge pulled 5 cm out: left arm takes (-0.2, 0.18), right (0.2, 0.18)
+    ok = GraspAction("pick_place", px(-0.2, 0.18), up, F * 0.05, pair_px=px(0.2, 0.18))
+    assert V.check(frame, mask, ok).valid, V.check(frame, mask, ok).reason
+    off = GraspAction("pick_place", px(-0.2, 0.18), up, F * 0.05, pair_px=px(0.3, 0.18))
+    assert "second pick" in V.check(frame, mask, off).reason
+    close = GraspAction("pick_place", px(-0.05, 0.18), up, F * 0.05, pair_px=px(0.05, 0.18))
+    assert "apart" in V.check(frame, mask, close).reason
+    # a vertical edge on the left: the right arm would have to reach (-0.2, +-0.15), 0.8 m away
+    side = GraspAction("pick_place", px(-0.2, 0.15), np.pi, F * 0.05, pair_px=px(-0.2, -0.15))
+    verdict = V.check(frame, mask, side)
+    assert not verdict.valid and "right" in verdict.reason
+
+
+def test_two_arm_pick_place_becomes_two_picks_carried_by_one_offset():
+    from trees.grasps import to_skill_params
+    a = GraspAction("pick_place", (100.0, 50.0), 0.0, 30.0, pair_px=(300.0, 60.0))
+    p = to_skill_params(a)
+    assert p.pick_px == (100.0, 50.0) and p.place_px == pytest.approx((130.0, 50.0))
+    assert p.pick2_px == (300.0, 60.0) and p.place2_px == pytest.approx((330.0, 60.0))
+    assert to_skill_params(GraspAction("pick_place", (100.0, 50.0), 0.0, 30.0)).pick2_px is None
+    with pytest.raises(ValueError):
+        GraspAction("fling", (100.0, 50.0), 0.0, 30.0, pair_px=(300.0, 60.0))
