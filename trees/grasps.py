@@ -78,8 +78,17 @@ def _same_grasp(params, other, cfg) -> bool:
         a = abs((params.angle_rad - other.angle_rad + math.pi / 2) % math.pi - math.pi / 2)
         return d < cfg.same_centre_px and a < cfg.same_angle_rad
     if isinstance(params, PickPlaceParams) and isinstance(other, PickPlaceParams):
+        if params.pick2_px is not None and other.pick2_px is not None:
+            # Two-arm pulls: the same way is the same pull wherever the cloth now lies, since an edge
+            # pulled without gain has slid the cloth along (the next pull of it starts further out).
+            turn = (_pull_angle(params) - _pull_angle(other) + math.pi) % (2 * math.pi) - math.pi
+            return abs(turn) < cfg.same_angle_rad
         return math.dist(params.pick_px, other.pick_px) < cfg.same_centre_px
     return False
+
+
+def _pull_angle(params: PickPlaceParams) -> float:
+    return math.atan2(params.place_px[1] - params.pick_px[1], params.place_px[0] - params.pick_px[0])
 
 
 def unproductive_params(log, coverage_now: float | None, primitive: str, cfg) -> list:

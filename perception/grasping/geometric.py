@@ -371,10 +371,23 @@ class GeometricGraspPolicy:
             return []
         top_near = max(x[0] for x in scored) or 1.0
         top_len = max(x[1] for x in scored)
+        # A towel off the view centre has its edge toward the centre pulled first: pulls that do
+        # not straighten it slide it, and the same edge pulled again walks it out of reach.
+        toward, weight = self._toward_centre(frame, geo)
         return [GraspAction("pick_place", (float(pa[0]), float(pa[1])), float(np.arctan2(n[1], n[0])),
-                            float(cfg.edge_pull_px), 0.0, value=2.4 + 0.4 * near / top_near + 0.1 * length / top_len,
+                            float(cfg.edge_pull_px), 0.0,
+                            value=2.3 + 0.4 * near / top_near + 0.1 * length / top_len + 0.2 * weight * (n @ toward),
                             pair_px=(float(pb[0]), float(pb[1])))
                 for near, length, pa, pb, n in scored]
+
+    def _toward_centre(self, frame: RGBDFrame | None, geo: MaskGeometry) -> tuple[np.ndarray, float]:
+        """The unit direction from the cloth's centroid to the view centre, and a weight rising from
+        0 to 1 as the cloth lies up to ``recentre_scale_px`` off it."""
+        cfg = self.config
+        off = self._view_centre(frame, geo) - geo.centroid
+        norm = float(np.linalg.norm(off))
+        toward = off / norm if norm > 1e-6 else np.zeros(2)
+        return toward, min(1.0, norm / max(cfg.recentre_scale_px, 1e-6))
 
     def _raised_points(self, frame: RGBDFrame | None, geo: MaskGeometry, stride_px: int = 2) -> np.ndarray | None:
         """Pixels (u, v) of cloth standing above ``edge_pull_raised_m`` (a ridge or a layer on top),

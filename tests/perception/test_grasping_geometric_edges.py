@@ -157,3 +157,18 @@ def test_the_edge_with_raised_cloth_beside_it_is_pulled_first():
     from dataclasses import replace
     acts = GeometricGraspPolicy().candidates(replace(frame, depth_m=depth), mask, "pick_place", keypoints=kps, k=12)
     assert acts[0].pair_px is not None and np.sin(acts[0].angle_rad) < -0.9  # pulled toward image -v
+
+
+def test_edge_pulls_of_a_towel_off_the_view_centre_pull_it_back_first():
+    frame, mask = _scene(towel_outline(0.5, 0.35).placed(0.0, (0.0, 0.12)))  # toward image -v
+    kps = HeuristicKeypointDetector().detect(frame, mask, "towel")
+
+    def down_and_up(policy):
+        acts = [a for a in policy.candidates(frame, mask, "pick_place", keypoints=kps, k=12) if a.pair_px]
+        return (next(a.value for a in acts if np.sin(a.angle_rad) > 0.9),
+                next(a.value for a in acts if np.sin(a.angle_rad) < -0.9))
+    down, up = down_and_up(GeometricGraspPolicy())
+    assert down > up + 0.1  # the bottom edge, pulled down toward the centre, first
+    # without the pull back to the centre the two long edges tie
+    down, up = down_and_up(GeometricGraspPolicy(GeometricGraspConfig(recentre_scale_px=1e9)))
+    assert abs(down - up) < 1e-6

@@ -30,6 +30,19 @@ def test_same_grasp_compares_line_angles_modulo_pi():
     assert not _same_grasp(LineGraspParams((320.0, 350.0), 0.0), LineGraspParams((400.0, 350.0), 0.0), cfg)
 
 
+def test_two_arm_pulls_the_same_way_are_the_same_pull_wherever_the_cloth_lies():
+    cfg = RepeatGuardConfig()
+
+    def pull(y, dy, x=(200.0, 440.0)):
+        return PickPlaceParams((x[0], y), (x[0], y + dy), pick2_px=(x[1], y), place2_px=(x[1], y + dy))
+    # the bottom edge pulled down, then pulled down again 40 px further out: the same pull
+    assert _same_grasp(pull(350.0, 30.0), pull(390.0, 30.0), cfg)
+    assert not _same_grasp(pull(350.0, 30.0), pull(150.0, -30.0), cfg)  # the opposite edge
+    # one-arm pulls still compare their picks
+    assert not _same_grasp(PickPlaceParams((200.0, 350.0), (200.0, 380.0)),
+                           PickPlaceParams((200.0, 390.0), (200.0, 420.0)), cfg)
+
+
 class SpreadPolicy:
     """Best-first candidates 100 px apart, always in the same order."""
 
