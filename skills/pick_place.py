@@ -1,7 +1,6 @@
 """Pick & place: grasp, lift, carry, lower, release. One arm (the one that reaches both points
-better), or both at once, each carrying its own point (``PickPlaceParams.pick2_px``): an edge of
-a towel pulled out by its two ends straightens the cloth between them, where one end pulled alone
-drags a corner and leaves the wrinkle along the edge (docs/results/census-towel-crumpled)."""
+better), or both at once, each carrying its own point (``PickPlaceParams.pick2_px``), so that an
+edge held at both ends moves as one (``GeometricGraspConfig.edge_pull_px``)."""
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -72,10 +72,11 @@ class GeometricGraspConfig:
     tshirt_fling_first: str | None = "waist"
     # Two-arm pulls of a towel lying open (its mask fills edge_pull_rectangularity of its minimum-
     # area rectangle): both ends of one outline edge carried edge_pull_px outward along the edge's
-    # normal, so the wrinkle or pleat along that edge is pulled straight; one corner pulled alone
-    # drags the corner and leaves it (docs/results/census-towel-crumpled). Edges with more raised
-    # cloth (above edge_pull_raised_m, within edge_pull_band_px inside them) first. None: none.
-    edge_pull_px: float | None = 30.0
+    # normal, edges with more raised cloth (above edge_pull_raised_m, within edge_pull_band_px
+    # inside them) first; e.g. 30.0. Off (None) by default: one pull straightens a pleat along the
+    # edge, but over whole episodes fewer towels were folded with them on (4 of 15 against 7 of 15,
+    # docs/results/census-towel-crumpled).
+    edge_pull_px: float | None = None
     edge_pull_rectangularity: float = 0.8
     edge_pull_inset_px: float = 8.0
     edge_pull_band_px: float = 40.0

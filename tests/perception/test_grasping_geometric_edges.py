@@ -129,7 +129,8 @@ def test_an_open_towel_gets_two_arm_edge_pulls_ranked_above_one_arm_pulls():
     frame, mask = _scene(towel_outline(0.5, 0.35).placed(np.deg2rad(10)))
     kps = HeuristicKeypointDetector().detect(frame, mask, "towel")
     corners = [kps.uv(f"corner{i}") for i in range(1, 5)]
-    acts = GeometricGraspPolicy().candidates(frame, mask, "pick_place", keypoints=kps, k=12)
+    on = GeometricGraspConfig(edge_pull_px=30.0)
+    acts = GeometricGraspPolicy(on).candidates(frame, mask, "pick_place", keypoints=kps, k=12)
     pairs = [a for a in acts if a.pair_px is not None]
     assert len(pairs) == 4 and acts[:4] == pairs
     centre = np.mean(corners, axis=0)
@@ -141,9 +142,9 @@ def test_an_open_towel_gets_two_arm_edge_pulls_ranked_above_one_arm_pulls():
         assert _near(corners[i], p1, 15) and _near(corners[j], p2, 15) and (i - j) % 2 == 1
         d = np.array([np.cos(a.angle_rad), np.sin(a.angle_rad)])
         assert d @ ((p1 + p2) / 2 - centre) > 0 and abs(d @ (p2 - p1)) < 0.05 * np.linalg.norm(p2 - p1)
-    # only for a towel, and only when switched on
-    assert not any(a.pair_px for a in GeometricGraspPolicy().candidates(frame, mask, "pick_place", k=12))
-    off = GeometricGraspPolicy(GeometricGraspConfig(edge_pull_px=None))
+    # only for a towel, and only when switched on (off by default)
+    assert not any(a.pair_px for a in GeometricGraspPolicy(on).candidates(frame, mask, "pick_place", k=12))
+    off = GeometricGraspPolicy()
     assert not any(a.pair_px for a in off.candidates(frame, mask, "pick_place", keypoints=kps, k=12))
 
 
@@ -155,7 +156,8 @@ def test_the_edge_with_raised_cloth_beside_it_is_pulled_first():
     ridge = mask & (np.arange(mask.shape[0])[:, None] < vs.min() + 25)  # a pleat along the image's top edge
     depth[ridge] -= 0.03
     from dataclasses import replace
-    acts = GeometricGraspPolicy().candidates(replace(frame, depth_m=depth), mask, "pick_place", keypoints=kps, k=12)
+    acts = GeometricGraspPolicy(GeometricGraspConfig(edge_pull_px=30.0)).candidates(
+        replace(frame, depth_m=depth), mask, "pick_place", keypoints=kps, k=12)
     assert acts[0].pair_px is not None and np.sin(acts[0].angle_rad) < -0.9  # pulled toward image -v
 
 
@@ -167,8 +169,8 @@ def test_edge_pulls_of_a_towel_off_the_view_centre_pull_it_back_first():
         acts = [a for a in policy.candidates(frame, mask, "pick_place", keypoints=kps, k=12) if a.pair_px]
         return (next(a.value for a in acts if np.sin(a.angle_rad) > 0.9),
                 next(a.value for a in acts if np.sin(a.angle_rad) < -0.9))
-    down, up = down_and_up(GeometricGraspPolicy())
+    down, up = down_and_up(GeometricGraspPolicy(GeometricGraspConfig(edge_pull_px=30.0)))
     assert down > up + 0.1  # the bottom edge, pulled down toward the centre, first
     # without the pull back to the centre the two long edges tie
-    down, up = down_and_up(GeometricGraspPolicy(GeometricGraspConfig(recentre_scale_px=1e9)))
+    down, up = down_and_up(GeometricGraspPolicy(GeometricGraspConfig(edge_pull_px=30.0, recentre_scale_px=1e9)))
     assert abs(down - up) < 1e-6

@@ -33,6 +33,5 @@ def test_without_a_missing_corner_the_outward_pulls_are_unchanged():
     mask, kps = _towel_with_folded_corner()
     all_found = KeypointSet("towel", tuple(Keypoint(k.name, k.uv_px, 0.9, True) for k in kps.keypoints))
     policy = GeometricGraspPolicy()
-    # (the two-arm edge pulls of a towel lying open come on top; the one-arm pulls are the same)
-    one_arm = [a for a in policy.candidates(None, mask, "pick_place", keypoints=all_found, k=12) if a.pair_px is None]
-    assert one_arm[:5] == policy.candidates(None, mask, "pick_place", k=5)
+    assert policy.candidates(None, mask, "pick_place", keypoints=all_found, k=5) == \
+        policy.candidates(None, mask, "pick_place", k=5)
