@@ -33,6 +33,7 @@ from perception.keypoints.base import KeypointSet
 from perception.grasping.towel_corners import drop_interior_corners, outline_corners
 from perception.keypoints.ordering import missing_towel_corner
 from perception.mask import check_mask
+from perception.registration import mask_heights_m
 
 Reachability = Union[np.ndarray, Callable[[np.ndarray], np.ndarray], None]
 
@@ -207,6 +208,7 @@ class GeometricGraspPolicy:
         cfg = self.config
         if kps is None or kps.fabric not in _EDGE_PAIRS:
             return []
+        first = {"waist": "left_waist", "shoulders": "left_shoulder"}.get(cfg.tshirt_fling_first)
         ends = []
         for a, b in _EDGE_PAIRS[kps.fabric]:
             pa, pb = kps.uv(a), kps.uv(b)
@@ -218,7 +220,6 @@ class GeometricGraspPolicy:
             width = float(np.linalg.norm(pb - pa))
             if width < cfg.min_fling_width_px or not self.reachable(np.stack([pa, pb]), geo.mask.shape).all():
                 continue
-            first = {"waist": "left_waist", "shoulders": "left_shoulder"}.get(cfg.tshirt_fling_first)
             ends.append((pa, pb, width, 1.0 if a == first else 0.0))
         if not ends:
             return []
@@ -395,14 +396,10 @@ class GeometricGraspPolicy:
         from the depth image; None without one."""
         if frame is None or frame.depth_m is None:
             return None
-        vs, us = np.nonzero(geo.mask[::stride_px, ::stride_px])
+        vs, us = np.nonzero(geo.mask[::stride_px, ::stride_px])  # the order mask_heights_m uses
         uv = np.stack([us * stride_px, vs * stride_px], axis=1).astype(float)
-        d = np.asarray(frame.depth_m, float)[vs * stride_px, us * stride_px]
-        ok = np.isfinite(d) & (d > 0)
-        if not ok.any():
-            return None
-        z = frame.camera.deproject(uv[ok], d[ok])[:, 2]
-        return uv[ok][z > self.config.edge_pull_raised_m]
+        z = mask_heights_m(geo.mask, frame.depth_m, frame.camera, stride_px)
+        return uv[z > self.config.edge_pull_raised_m]
 
     def _missing_corner_pulls(self, geo: MaskGeometry, kps: KeypointSet | None) -> list[GraspAction]:
         """A towel whose corners were found but one: pull the cloth at the fold out to where that

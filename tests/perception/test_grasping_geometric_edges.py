@@ -149,16 +149,26 @@ def test_an_open_towel_gets_two_arm_edge_pulls_ranked_above_one_arm_pulls():
 
 
 def test_the_edge_with_raised_cloth_beside_it_is_pulled_first():
+    from dataclasses import replace
     frame, mask = _scene(towel_outline(0.5, 0.35))
     kps = HeuristicKeypointDetector().detect(frame, mask, "towel")
-    vs, us = np.nonzero(mask)
-    depth = frame.depth_m.copy()
-    ridge = mask & (np.arange(mask.shape[0])[:, None] < vs.min() + 25)  # a pleat along the image's top edge
-    depth[ridge] -= 0.03
-    from dataclasses import replace
-    acts = GeometricGraspPolicy(GeometricGraspConfig(edge_pull_px=30.0)).candidates(
-        replace(frame, depth_m=depth), mask, "pick_place", keypoints=kps, k=12)
-    assert acts[0].pair_px is not None and np.sin(acts[0].angle_rad) < -0.9  # pulled toward image -v
+    vs, _ = np.nonzero(mask)
+    policy = GeometricGraspPolicy(GeometricGraspConfig(edge_pull_px=30.0))
+
+    def up_and_down(depth):
+        acts = [a for a in policy.candidates(replace(frame, depth_m=depth), mask, "pick_place", keypoints=kps, k=12)
+                if a.pair_px]
+        return (next(a.value for a in acts if np.sin(a.angle_rad) < -0.9),
+                next(a.value for a in acts if np.sin(a.angle_rad) > 0.9))
+    flat_up, flat_down = up_and_down(frame.depth_m)
+    assert abs(flat_up - flat_down) < 1e-6  # the two long edges tie on a flat towel
+    for rows, pulled_up in ((slice(None, vs.min() + 25), True), (slice(vs.max() - 25, None), False)):
+        depth = frame.depth_m.copy()
+        ridge = np.zeros_like(mask)
+        ridge[rows] = True
+        depth[mask & ridge] -= 0.03  # a pleat along one long edge
+        up, down = up_and_down(depth)
+        assert (up > down + 0.3) if pulled_up else (down > up + 0.3)
 
 
 def test_edge_pulls_of_a_towel_off_the_view_centre_pull_it_back_first():
