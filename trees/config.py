@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass, field
 
 from kinematics.errors import ConfigError
+from perception.grasping.folded_edge import FoldedEdgeConfig
 from perception.grasping.restore import RestoreConfig
 from perception.keypoints.base import KEYPOINT_NAMES
 from trees.gate import FlatGateConfig
@@ -204,6 +205,9 @@ class UnfoldConfig:
     # template (perception.grasping.restore); None: the outline policy's candidates alone.
     restore: RestoreConfig | None = field(default_factory=RestoreConfig)
     body_in_place: BodyInPlaceConfig = field(default_factory=BodyInPlaceConfig)
+    # A towel open but for a strip folded back along one short edge is flung by a short edge,
+    # not pulled (pulls slide both layers; perception.grasping.folded_edge). Only in "multi".
+    folded_edge: FoldedEdgeConfig = field(default_factory=FoldedEdgeConfig)
 
     def __post_init__(self):
         for name in ("max_actions", "max_failures_in_row", "grasp_candidates", "candidate_oversample"):

@@ -10,6 +10,7 @@ from py_trees.common import Access, Status
 
 from kinematics.errors import ConfigError, FabricFoldError
 from perception.grasping.base import GraspAction, GraspPolicy
+from perception.grasping.folded_edge import FoldedEdgeConfig, FoldedEdgeDetector
 from perception.grasping.restore import RestoreConfig, RestorePlanner
 from skills.params import LineGraspParams, PickPlaceParams
 from trees.episode import AttemptSpec
@@ -135,7 +136,7 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
     def __init__(self, name: str, policy: GraspPolicy, k: int, oversample: int = 1,
                  validity: ActionValidity | None = None, validity_config: ActionValidityConfig | None = None,
                  fallbacks: dict[str, tuple[str, ...]] | None = None, repeat_guard=None,
-                 restore_config: RestoreConfig | None = None):
+                 restore_config: RestoreConfig | None = None, folded_edge: FoldedEdgeConfig | None = None):
         """``validity`` filters the proposals; when None and ``validity_config`` is given, it is
         built in ``setup`` from the ``dual_arm`` the skills get (no dual_arm: no filtering)."""
         super().__init__(name=name)
@@ -150,6 +151,9 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         # (setup(flat_template=...)); restore_config None switches them off.
         self.restore_config = restore_config
         self.restore: RestorePlanner | None = None
+        # A towel with a short edge folded back is flung by its short edges first (built in setup)
+        self.folded_edge_config = folded_edge
+        self.folded_edge: FoldedEdgeDetector | None = None
         self.bb = self.attach_blackboard_client(name=name)
         for key in (OBS_FRAME_KEY, OBS_MASK_KEY, OBS_KEYPOINTS_KEY, PRIMITIVE_KEY, REFUSED_KEY, ACTION_LOG_KEY,
                     OBS_COVERAGE_KEY):
@@ -165,6 +169,8 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         template = kwargs.get("flat_template")
         if self.restore_config is not None and template is not None:
             self.restore = RestorePlanner(template, self.restore_config)
+        if self.folded_edge_config is not None and template is not None:
+            self.folded_edge = FoldedEdgeDetector(template, self.folded_edge_config)
 
     def update(self) -> Status:
         choice = self.bb.get(PRIMITIVE_KEY)
@@ -211,6 +217,11 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         keypoints = self.bb.get(OBS_KEYPOINTS_KEY)
         restored = [] if self.restore is None or self._cooling() else self.restore.candidates(
             frame, mask, primitive, keypoints)
+        if primitive == "fling" and self.folded_edge is not None and not restore_only:
+            try:
+                restored = self.folded_edge.fling_candidates(frame, mask, self._last_fling_px()) + restored
+            except FabricFoldError as e:
+                self.bb.set(FAILURE_REASON_KEY, f"{self.name}: {e}")
         try:
             proposed = restored + ([] if restore_only else self.policy.candidates(
                 frame, mask, primitive, keypoints=keypoints, k=self.k * self.oversample))
@@ -227,6 +238,14 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         untried = self._demote_repeats(untried, primitive)
         fresh, invalid = filter_valid(self.validity, frame, mask, untried, self.k)
         return fresh, len(proposed), len(proposed) - len(untried), invalid
+
+    def _last_fling_px(self) -> tuple[float, float] | None:
+        """Centre of the grasp line of the last executed unfold fling, if any."""
+        log = self.bb.get(ACTION_LOG_KEY) if self.bb.exists(ACTION_LOG_KEY) else ()
+        for r in reversed(log):
+            if r.executed and r.phase == "unfold" and isinstance(r.params, LineGraspParams):
+                return tuple(r.params.center_px)
+        return None
 
     def _demote_repeats(self, actions: list, primitive: str) -> list:
         """Candidates like a recent unproductive action of this primitive move behind the others."""

@@ -29,6 +29,7 @@ from py_trees.common import Access, Status
 from kinematics.camera import PinholeCamera
 from kinematics.errors import FabricFoldError, PerceptionError
 from perception.keypoints.base import KeypointSet
+from perception.grasping.folded_edge import FoldedEdgeConfig, FoldedEdgeDetector
 from perception.grasping.restore import RestoreConfig, RestorePlanner
 from perception.registration import misplacements
 from trees.grasps import restore_cooling
@@ -116,6 +117,9 @@ class PrimitiveChoice:
     # pick & drag although Eq. 4 said pick & place: the part to restore lies over or under the body,
     # so the other arm pins the body while it is pulled out (perception.grasping.restore)
     restore_drag: bool = False
+    # a fling although Eq. 3 / Eq. 4 said quasi-static: the towel lies open but for a strip folded
+    # back along a short edge, which pulls do not unfold (perception.grasping.folded_edge)
+    folded_edge: bool = False
 
 
 def choose_primitive(coverage: float, keypoints: KeypointSet | None, camera: PinholeCamera | None,
@@ -160,9 +164,12 @@ class ChoosePrimitive(py_trees.behaviour.Behaviour):
 
     def __init__(self, name: str, pairs: tuple[SameSidePair, ...], rng: np.random.Generator,
                  config: PrimitivePolicyConfig, stall_escape: StallEscapeConfig | None = None,
-                 body_in_place: BodyInPlaceConfig | None = None, restore: RestoreConfig | None = None):
+                 body_in_place: BodyInPlaceConfig | None = None, restore: RestoreConfig | None = None,
+                 folded_edge: FoldedEdgeConfig | None = None):
         super().__init__(name=name)
         self.pairs = pairs
+        self.folded_edge_config = folded_edge
+        self.folded_edge: FoldedEdgeDetector | None = None
         self.rng = rng
         self.config = config
         self.stall_escape = stall_escape or StallEscapeConfig(enabled=False)
@@ -179,13 +186,17 @@ class ChoosePrimitive(py_trees.behaviour.Behaviour):
         template = kwargs.get("flat_template")
         if self.restore_config is not None and template is not None:
             self.restore = RestorePlanner(template, self.restore_config)
+        if self.folded_edge_config is not None and template is not None:
+            self.folded_edge = FoldedEdgeDetector(template, self.folded_edge_config)
 
     def update(self) -> Status:
         try:
             frame = self.bb.get(OBS_FRAME_KEY)
             coverage, keypoints = self.bb.get(OBS_COVERAGE_KEY), self.bb.get(OBS_KEYPOINTS_KEY)
             choice = choose_primitive(coverage, keypoints, frame.camera, self.pairs, self.rng, self.config)
-            if choice.primitive != DYNAMIC and self._stalled(coverage, keypoints):
+            if choice.primitive != DYNAMIC and self._folded_edge(frame):
+                choice = PrimitiveChoice(DYNAMIC, choice.coverage, choice.fling_probability, folded_edge=True)
+            elif choice.primitive != DYNAMIC and self._stalled(coverage, keypoints):
                 choice = PrimitiveChoice(DYNAMIC, choice.coverage, choice.fling_probability, stall_escape=True)
             elif choice.primitive == DYNAMIC and self._body_in_place(frame, coverage, keypoints):
                 measures = same_side_measures(keypoints, frame.camera, self.pairs) if self.pairs else ()
@@ -203,7 +214,8 @@ class ChoosePrimitive(py_trees.behaviour.Behaviour):
         self.feedback_message = f"{choice.primitive} (P(fling)={choice.fling_probability:.2f})" + (
             ", quasi-static actions stalled" if choice.stall_escape else "") + (
             ", body in place, a part is not" if choice.body_in_place else "") + (
-            ", dragged: the part lies over or under the body" if choice.restore_drag else "")
+            ", dragged: the part lies over or under the body" if choice.restore_drag else "") + (
+            ", a short edge lies folded back" if choice.folded_edge else "")
         return Status.SUCCESS
 
     def _cooling(self) -> bool:
@@ -234,6 +246,16 @@ class ChoosePrimitive(py_trees.behaviour.Behaviour):
         if reg is None or reg.iou < cfg.min_outline_iou:
             return False
         return any(m.area_m2 >= cfg.min_part_area_m2 for m in misplacements(reg, self.restore.config.min_part_area_m2))
+
+    def _folded_edge(self, frame) -> bool:
+        if self.folded_edge is None or self.config.mode != "multi" or not self.bb.exists(OBS_MASK_KEY):
+            return False
+        log = self.bb.get(ACTION_LOG_KEY) if self.bb.exists(ACTION_LOG_KEY) else ()
+        runs = [r for r in log if r.executed and r.phase == "unfold"]
+        n = self.folded_edge.config.max_flings_in_row
+        if len(runs) >= n and all(r.primitive == DYNAMIC for r in runs[-n:]):
+            return False  # both edges flung and still folded: Eq. 3 chooses again
+        return self.folded_edge.diagnose(frame, self.bb.get(OBS_MASK_KEY)) is not None
 
     def _stalled(self, coverage: float, keypoints) -> bool:
         cfg = self.stall_escape

@@ -60,11 +60,13 @@ def build_unfold(fabric: str, leaves: SkillLeaves, perception: PerceptionKit, co
             Seq(name="choose action", memory=True, children=[
                 ChoosePrimitive(name="choose primitive (Eq. 3/Eq. 4)", pairs=config.pairs_for(fabric), rng=rng,
                                 config=config.policy, stall_escape=config.stall_escape,
-                                body_in_place=config.body_in_place, restore=config.restore),
+                                body_in_place=config.body_in_place, restore=config.restore,
+                                folded_edge=config.folded_edge),
                 ChooseGrasps(name="grasp candidates", policy=perception.grasp_policy, k=config.grasp_candidates,
                              oversample=config.candidate_oversample, validity_config=config.validity,
                              fallbacks=config.fallbacks_for(config.policy.mode),
-                             repeat_guard=config.repeat_guard, restore_config=config.restore)])]),
+                             repeat_guard=config.repeat_guard, restore_config=config.restore,
+                             folded_edge=config.folded_edge)])]),
         RecordAttempt(name="record unfold attempt", child=attempt, swallow_failure=True, candidate_fallback=True),
         observe("observe (after action)")])
     return Seq(name="unfold", memory=True, children=[
