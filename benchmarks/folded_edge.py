@@ -1,0 +1,163 @@
+"""A towel with a strip folded back along one short edge, flung by each of its short edges.
+
+    python -m benchmarks.folded_edge --seeds 8 --first-seed 2000 --out DIR
+
+Per seed the flat towel gets a strip of two or three mesh rows (5 or 7.5 cm) folded back along a random short
+edge, is turned across the table (within 0.3 rad) and moved a little, and settles. ``perception.grasping.folded_edge`` diagnoses it
+from the overhead mask against the flat capture; then, from the same state, the fling candidate
+holding the unfolded edge and the one holding the folded edge are each run through the fling
+skill. Printed per seed and written to ``DIR/results.json`` with the provenance block.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import py_trees
+
+from benchmarks.skills import make_rig, observe, run_leaf
+from executive.exit_codes import EXIT_USAGE
+from perception.grasping.folded_edge import FoldedEdgeConfig, FoldedEdgeDetector
+from perception.registration import FlatTemplate, mask_points_m
+
+
+@dataclass(frozen=True)
+class FoldedEdgeTrial:
+    seed: int
+    strip_rows: int
+    coverage_before: float
+    diagnosed: bool
+    shortfall_m: float | None
+    # mesh coverage after the fling held by that edge (None: not diagnosed, or the plan was refused)
+    after_unfolded_edge: float | None
+    after_folded_edge: float | None
+
+
+def strip_folded_nodes(flat_nodes_m: np.ndarray, cols: int, rows_back: int, side: str,
+                       yaw_rad: float, shift_m) -> np.ndarray:
+    """The flat grid (rows of ``cols`` nodes along x) with its first or last ``rows_back`` columns
+    folded back over the next ones at the same height (the dry-run's layers do not collide),
+    then turned by ``yaw_rad`` about the centre and moved by ``shift_m``."""
+    g = np.asarray(flat_nodes_m, float).reshape(-1, cols, 3).copy()
+    if side == "last":
+        g = g[:, ::-1]
+    line = g[:, rows_back, 0].copy()
+    for k in range(rows_back):
+        g[:, k, 0] = 2 * line - g[:, k, 0]
+    if side == "last":
+        g = g[:, ::-1]
+    n = g.reshape(-1, 3)
+    c = n[:, :2].mean(axis=0)
+    rot = np.array([[np.cos(yaw_rad), -np.sin(yaw_rad)], [np.sin(yaw_rad), np.cos(yaw_rad)]])
+    n[:, :2] = (n[:, :2] - c) @ rot.T + c + np.asarray(shift_m, float)
+    return n
+
+
+def _grid_cols(flat_nodes_m: np.ndarray) -> int:
+    y = np.asarray(flat_nodes_m)[:, 1]
+    return int(np.sum(np.isclose(y, y[0])))
+
+
+def run_trial(seed: int, config: FoldedEdgeConfig | None = None,
+              edges: tuple[str, ...] = ("unfolded", "folded")) -> FoldedEdgeTrial:
+    """One seed; ``edges`` which of the two flings to run (each from the same start)."""
+    from skills.fling import Fling
+    from trees.grasps import to_skill_params
+
+    rng = np.random.default_rng(seed)
+    rows_back, side = int(rng.integers(2, 4)), str(rng.choice(["first", "last"]))
+    # short edges across the table, as flings lay the towel down: along the arms' axis
+    # one short edge's ends lie out of reach
+    yaw, shift = float(np.pi / 2 + rng.uniform(-0.3, 0.3)), rng.uniform(-0.03, 0.03, 2)
+    rig = make_rig("towel")
+    try:
+        w = rig.world
+        flat = w.flat_nodes_m()
+        w.set_cloth_state(flat)
+        w.settle(0.5)
+        frame, mask = observe(w)
+        det = FoldedEdgeDetector(FlatTemplate("towel", {}, outline_m=mask_points_m(mask, frame.camera)), config)
+        cols = _grid_cols(flat)
+        state = strip_folded_nodes(flat, cols, rows_back, side, yaw, shift)
+        w.set_cloth_state(state)
+        w.settle(0.5)
+        start = w.cloth_nodes_m()
+        before = w.mesh_coverage()
+        frame, mask = observe(w)
+        found = det.diagnose(frame, mask)
+        g = start.reshape(-1, cols, 3)
+        unfolded_px = frame.camera.project(g[:, 0 if side == "last" else -1].mean(axis=0)[None])[0]
+        after = {}
+        if found is not None:
+            # both candidates, the one nearer the unfolded edge first
+            acts = det.fling_candidates(frame, mask, last_fling_px=tuple(unfolded_px))
+            for name, act in zip(("unfolded", "folded"), acts):
+                if name not in edges:
+                    continue
+                w.set_cloth_state(start)
+                w.set_joint_positions_rad(w.dual_arm.q_retract_rad)
+                w.settle(0.5)
+                observe(w)
+                py_trees.blackboard.Blackboard.set("/params/fling", to_skill_params(act))
+                status, res, _ = run_leaf(Fling("fling", "/params/fling"), rig)
+                if status != py_trees.common.Status.SUCCESS:
+                    print(f"seed {seed}: fling by the {name} edge refused: {res.reason}", file=sys.stderr)
+                after[name] = w.mesh_coverage() if status == py_trees.common.Status.SUCCESS else None
+        return FoldedEdgeTrial(seed, rows_back, before, found is not None,
+                               None if found is None else found.shortfall_m,
+                               after.get("unfolded"), after.get("folded"))
+    finally:
+        rig.close()
+
+
+def _mean(values) -> float | None:
+    v = [x for x in values if x is not None]
+    return float(np.mean(v)) if v else None
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="Flings of a towel with a short edge folded back, by each short edge")
+    ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--first-seed", type=int, default=2000)
+    ap.add_argument("--out", type=Path, default=None, help="write results.json with the provenance block here")
+    args = ap.parse_args(argv)
+    if args.seeds < 1:
+        print(f"benchmarks.folded_edge: --seeds must be >= 1, got {args.seeds}", file=sys.stderr)
+        return EXIT_USAGE
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    trials = []
+    for s in seeds:
+        t = run_trial(s)
+        trials.append(t)
+        fmt = lambda v: "refused" if v is None else f"{v:.3f}"  # noqa: E731
+        print(f"seed {s}: strip of {t.strip_rows} row(s), coverage {t.coverage_before:.3f}, "
+              + (f"diagnosed (long side {t.shortfall_m * 100:.1f} cm short); fling by the unfolded edge -> "
+                 f"{fmt(t.after_unfolded_edge)}, by the folded edge -> {fmt(t.after_folded_edge)}"
+                 if t.diagnosed else "not diagnosed"), flush=True)
+    summary = {"diagnosed": sum(t.diagnosed for t in trials), "trials": len(trials),
+               "mean_coverage_before": float(np.mean([t.coverage_before for t in trials])),
+               "mean_after_unfolded_edge": _mean(t.after_unfolded_edge for t in trials),
+               "mean_after_folded_edge": _mean(t.after_folded_edge for t in trials)}
+    print(f"diagnosed {summary['diagnosed']}/{len(trials)}; mean coverage {summary['mean_coverage_before']:.3f} -> "
+          f"{summary['mean_after_unfolded_edge'] or float('nan'):.3f} by the unfolded edge, "
+          f"{summary['mean_after_folded_edge'] or float('nan'):.3f} by the folded edge")
+    if args.out:
+        from executive.jsonable import to_plain
+        from executive.provenance import describe
+        from skills.config import FlingConfig
+
+        config = {"folded_edge": to_plain(FoldedEdgeConfig()), "fling": to_plain(FlingConfig())}
+        meta = describe(config, sys.argv[1:] if argv is None else argv, "benchmarks.folded_edge", seeds, {})
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "results.json").write_text(json.dumps(
+            {"meta": dict(meta), "summary": summary, "trials": [asdict(t) for t in trials]}, indent=1) + "\n")
+        print(f"wrote {args.out / 'results.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,29 @@
+"""benchmarks.folded_edge in pybullet: a towel with a strip folded back along a short edge is
+diagnosed from its overhead mask, and the fling by the unfolded short edge opens it."""
+import numpy as np
+import pytest
+
+from benchmarks.folded_edge import main, run_trial, strip_folded_nodes
+
+
+def test_strip_folding_mirrors_the_edge_columns_about_the_fold_line():
+    xs, ys = np.linspace(-0.25, 0.25, 5), np.linspace(-0.2, 0.2, 3)
+    flat = np.array([[x, y, 0.002] for y in ys for x in xs])
+    g = strip_folded_nodes(flat, 5, 1, "first", 0.0, (0.0, 0.0)).reshape(3, 5, 3)
+    assert np.allclose(g[:, 0, 0], xs[2]) and np.allclose(g[:, 1:, 0], xs[1:])
+    g = strip_folded_nodes(flat, 5, 2, "last", 0.0, (0.0, 0.0)).reshape(3, 5, 3)
+    # the fold line is the third column from the end (x = 0): the last two land on the first two
+    assert np.allclose(g[:, -1, 0], xs[0]) and np.allclose(g[:, -2, 0], xs[1]) and np.allclose(g[:, :3, 0], xs[:3])
+
+
+@pytest.mark.slow
+def test_the_fling_by_the_unfolded_edge_opens_the_strip():
+    t = run_trial(2000, edges=("unfolded",))  # a development seed: a two-row strip, coverage 0.90
+    assert t.diagnosed and t.shortfall_m == pytest.approx(0.05, abs=0.01)
+    assert t.after_unfolded_edge is not None and t.after_unfolded_edge >= t.coverage_before + 0.03
+    assert t.after_folded_edge is None  # not run
+
+
+def test_bad_seed_count_is_one_line_and_the_usage_code(capsys):
+    assert main(["--seeds", "0"]) == 2
+    assert "--seeds must be >= 1" in capsys.readouterr().err
