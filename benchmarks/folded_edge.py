@@ -1,12 +1,14 @@
-"""A towel with a strip folded back along one short edge, flung by each of its short edges.
+"""A towel with a strip folded back along one edge, flung by the unfolded and by the folded edge.
 
-    python -m benchmarks.folded_edge --seeds 8 --first-seed 2000 --out DIR
+    python -m benchmarks.folded_edge --edge short --seeds 8 --first-seed 2000 --out DIR
 
-Per seed the flat towel gets a strip of two or three mesh rows (5 or 7.5 cm) folded back along a random short
-edge, is turned across the table (within 0.3 rad) and moved a little, and settles. ``perception.grasping.folded_edge`` diagnoses it
-from the overhead mask against the flat capture; then, from the same state, the fling candidate
-holding the unfolded edge and the one holding the folded edge are each run through the fling
-skill. Printed per seed and written to ``DIR/results.json`` with the provenance block.
+Per seed the flat towel gets a strip of two or three mesh rows (5 or 7.5 cm) folded back along
+one of its short (``--edge short``) or long edges, is turned within 0.3 rad of the orientation
+whose flung edges the arms reach, moved a little, and settles. ``perception.grasping.folded_edge``
+diagnoses it from the overhead mask against the flat capture; then, from the same state, the
+fling candidate holding the unfolded edge and the one holding the folded edge are each run
+through the fling skill. Printed per seed and written to ``DIR/results-<edge>.json`` with the
+provenance block.
 """
 from __future__ import annotations
 
@@ -38,19 +40,25 @@ class FoldedEdgeTrial:
 
 
 def strip_folded_nodes(flat_nodes_m: np.ndarray, cols: int, rows_back: int, side: str,
-                       yaw_rad: float, shift_m) -> np.ndarray:
-    """The flat grid (rows of ``cols`` nodes along x) with its first or last ``rows_back`` columns
+                       yaw_rad: float, shift_m, along: str = "short") -> np.ndarray:
+    """The flat grid (rows of ``cols`` nodes along x, the long side) with its first or last
+    ``rows_back`` columns (``along="short"``: a strip along a short edge) or rows (``"long"``)
     folded back over the next ones at the same height (the dry-run's layers do not collide),
     then turned by ``yaw_rad`` about the centre and moved by ``shift_m``."""
     g = np.asarray(flat_nodes_m, float).reshape(-1, cols, 3).copy()
+    if along == "long":
+        g = g.transpose(1, 0, 2)  # columns become rows: fold along y below
+    axis = 0 if along == "short" else 1
     if side == "last":
         g = g[:, ::-1]
-    line = g[:, rows_back, 0].copy()
+    line = g[:, rows_back, axis].copy()
     for k in range(rows_back):
-        g[:, k, 0] = 2 * line - g[:, k, 0]
+        g[:, k, axis] = 2 * line - g[:, k, axis]
     if side == "last":
         g = g[:, ::-1]
-    n = g.reshape(-1, 3)
+    if along == "long":
+        g = g.transpose(1, 0, 2)
+    n = g.reshape(-1, 3).copy()
     c = n[:, :2].mean(axis=0)
     rot = np.array([[np.cos(yaw_rad), -np.sin(yaw_rad)], [np.sin(yaw_rad), np.cos(yaw_rad)]])
     n[:, :2] = (n[:, :2] - c) @ rot.T + c + np.asarray(shift_m, float)
@@ -63,16 +71,16 @@ def _grid_cols(flat_nodes_m: np.ndarray) -> int:
 
 
 def run_trial(seed: int, config: FoldedEdgeConfig | None = None,
-              edges: tuple[str, ...] = ("unfolded", "folded")) -> FoldedEdgeTrial:
+              edges: tuple[str, ...] = ("unfolded", "folded"), along: str = "short") -> FoldedEdgeTrial:
     """One seed; ``edges`` which of the two flings to run (each from the same start)."""
     from skills.fling import Fling
     from trees.grasps import to_skill_params
 
     rng = np.random.default_rng(seed)
     rows_back, side = int(rng.integers(2, 4)), str(rng.choice(["first", "last"]))
-    # short edges across the table, as flings lay the towel down: along the arms' axis
-    # one short edge's ends lie out of reach
-    yaw, shift = float(np.pi / 2 + rng.uniform(-0.3, 0.3)), rng.uniform(-0.03, 0.03, 2)
+    # the flung edges across the table: along the arms' axis one edge's ends lie out of reach
+    yaw = (np.pi / 2 if along == "short" else 0.0) + float(rng.uniform(-0.3, 0.3))
+    shift = rng.uniform(-0.03, 0.03, 2)
     rig = make_rig("towel")
     try:
         w = rig.world
@@ -82,7 +90,7 @@ def run_trial(seed: int, config: FoldedEdgeConfig | None = None,
         frame, mask = observe(w)
         det = FoldedEdgeDetector(FlatTemplate("towel", {}, outline_m=mask_points_m(mask, frame.camera)), config)
         cols = _grid_cols(flat)
-        state = strip_folded_nodes(flat, cols, rows_back, side, yaw, shift)
+        state = strip_folded_nodes(flat, cols, rows_back, side, yaw, shift, along)
         w.set_cloth_state(state)
         w.settle(0.5)
         start = w.cloth_nodes_m()
@@ -90,7 +98,8 @@ def run_trial(seed: int, config: FoldedEdgeConfig | None = None,
         frame, mask = observe(w)
         found = det.diagnose(frame, mask)
         g = start.reshape(-1, cols, 3)
-        unfolded_px = frame.camera.project(g[:, 0 if side == "last" else -1].mean(axis=0)[None])[0]
+        far = g[:, 0 if side == "last" else -1] if along == "short" else g[0 if side == "last" else -1]
+        unfolded_px = frame.camera.project(far.mean(axis=0)[None])[0]
         after = {}
         if found is not None:
             # both candidates, the one nearer the unfolded edge first
@@ -123,7 +132,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="Flings of a towel with a short edge folded back, by each short edge")
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--first-seed", type=int, default=2000)
-    ap.add_argument("--out", type=Path, default=None, help="write results.json with the provenance block here")
+    ap.add_argument("--edge", choices=("short", "long"), default="short", help="the edge the strip lies along")
+    ap.add_argument("--out", type=Path, default=None, help="write results-<edge>.json with the provenance block here")
     args = ap.parse_args(argv)
     if args.seeds < 1:
         print(f"benchmarks.folded_edge: --seeds must be >= 1, got {args.seeds}", file=sys.stderr)
@@ -131,7 +141,7 @@ def main(argv=None) -> int:
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     trials = []
     for s in seeds:
-        t = run_trial(s)
+        t = run_trial(s, along=args.edge)
         trials.append(t)
         fmt = lambda v: "refused" if v is None else f"{v:.3f}"  # noqa: E731
         print(f"seed {s}: strip of {t.strip_rows} row(s), coverage {t.coverage_before:.3f}, "
@@ -150,12 +160,13 @@ def main(argv=None) -> int:
         from executive.provenance import describe
         from skills.config import FlingConfig
 
-        config = {"folded_edge": to_plain(FoldedEdgeConfig()), "fling": to_plain(FlingConfig())}
+        config = {"edge": args.edge, "folded_edge": to_plain(FoldedEdgeConfig()), "fling": to_plain(FlingConfig())}
         meta = describe(config, sys.argv[1:] if argv is None else argv, "benchmarks.folded_edge", seeds, {})
         args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "results.json").write_text(json.dumps(
+        path = args.out / f"results-{args.edge}.json"
+        path.write_text(json.dumps(
             {"meta": dict(meta), "summary": summary, "trials": [asdict(t) for t in trials]}, indent=1) + "\n")
-        print(f"wrote {args.out / 'results.json'}")
+        print(f"wrote {path}")
     return 0
 
 

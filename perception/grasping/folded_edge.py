@@ -1,16 +1,13 @@
-"""A towel lying open with a strip folded back along one short edge, read from its outline.
+"""A towel lying open but for a strip folded back along one edge, read from its outline.
 
-The outline is then still a clean rectangle, but its long side is shorter than the flat towel's
-by the strip's width while its short side is not. Pick & place cannot unfold the strip: its two
-layers lie on each other, and a pull at the outline takes the fold line and slides both. Flung by
-the other short edge, the towel hangs with the strip at its bottom, where gravity opens it; flung
-by the folded edge, the strip stays folded and more cloth folds under on landing
-(docs/results/folded-edge-fling). Which of the two short edges is folded the camera cannot tell
-(the layers lie at one height, the detector finds corners at both ends), so both are offered, the
+The outline is then still a clean rectangle, one side of it shorter than the flat towel's by the
+strip's width, the other not. Pick & place cannot unfold the strip: its two layers lie on each
+other, and a pull at the outline takes the fold line and slides both. Flung by the edge opposite
+the strip, the towel hangs with the strip at its bottom, where gravity opens it; flung by the
+folded edge, the strip stays folded and more cloth folds under on landing
+(docs/results/folded-edge-fling). Which of the two edges is folded the camera cannot tell (the
+layers lie at one height, the detector finds corners at both ends), so both are offered, the
 edge the last fling held first (the strip mostly forms at the free end).
-
-A strip along a long edge shortens the short side; flung by the other long edge, the towel did
-not come open (three of three tries), so that case is not diagnosed here.
 """
 from __future__ import annotations
 
@@ -35,9 +32,12 @@ class FoldedEdgeConfig:
     # the long side this much (metres) or more short of the flat towel's: one mesh row of
     # the dry-run towel is 0.025 m
     min_shortfall_m: float = 0.02
-    # ... while the short side is within this of its flat length (a strip along a long edge, or a
-    # corner turned under, shortens it too)
+    # ... while the other side is within this of its flat length (a corner turned under shortens both)
     max_other_shortfall_m: float = 0.015
+    # which strips are diagnosed: along a short edge (the long side falls short), along a long edge
+    # (the short side does)
+    short_edges: bool = True
+    long_edges: bool = True
     edge_inset_px: float = 6.0  # fling grasps this far inside the outline's corners
     value: float = 10.0  # above every fling candidate of the geometric policy
     # the tree's override (a fling where Eq. 3 said quasi-static) stands down after this many
@@ -56,12 +56,13 @@ class FoldedEdgeConfig:
 
 @dataclass(frozen=True)
 class FoldedEdge:
-    """The diagnosis: how much shorter the long side is, and the outline's two short edges
-    (each as its two corners in pixels), either of which may be the folded one."""
+    """The diagnosis: which edges may hold the strip ("short" or "long"), how much shorter the side
+    across them is, and those two edges of the outline (each as its two corners in pixels)."""
 
+    edge: str
     shortfall_m: float
     other_shortfall_m: float
-    short_edges_px: tuple[np.ndarray, np.ndarray]  # (2, 2, 2): edge, end, uv
+    edges_px: tuple[np.ndarray, np.ndarray]  # (2, 2, 2): edge, end, uv
 
 
 def flat_sides_m(template: FlatTemplate) -> tuple[float, float] | None:
@@ -95,28 +96,33 @@ class FoldedEdgeDetector:
         now = mask_points_m(m, frame.camera, table_z_m=cfg.table_z_m)
         (_, (wm, hm), _) = cv2.minAreaRect(now.astype(np.float32))
         long_m, short_m = max(wm, hm), min(wm, hm)
-        shortfall, other = self.flat[0] - long_m, self.flat[1] - short_m
-        if shortfall < cfg.min_shortfall_m or abs(other) > cfg.max_other_shortfall_m:
+        long_short, short_short = self.flat[0] - long_m, self.flat[1] - short_m
+        if cfg.short_edges and long_short >= cfg.min_shortfall_m and abs(short_short) <= cfg.max_other_shortfall_m:
+            edge, shortfall, other = "short", long_short, short_short
+        elif cfg.long_edges and short_short >= cfg.min_shortfall_m and abs(long_short) <= cfg.max_other_shortfall_m:
+            edge, shortfall, other = "long", short_short, long_short
+        else:
             return None
         box = cv2.boxPoints(rect).astype(float)  # consecutive corners
-        first_short = 0 if np.linalg.norm(box[1] - box[0]) < np.linalg.norm(box[2] - box[1]) else 1
+        box_short = 0 if np.linalg.norm(box[1] - box[0]) < np.linalg.norm(box[2] - box[1]) else 1
+        first = box_short if edge == "short" else 1 - box_short
         pts = outline.reshape(-1, 2).astype(float)
         corner = np.stack([pts[int(np.argmin(np.linalg.norm(pts - c, axis=1)))] for c in box])
-        edges = tuple(np.stack([corner[i], corner[(i + 1) % 4]]) for i in (first_short, first_short + 2))
-        return FoldedEdge(float(shortfall), float(other), edges)
+        edges = tuple(np.stack([corner[i], corner[(i + 1) % 4]]) for i in (first, first + 2))
+        return FoldedEdge(edge, float(shortfall), float(other), edges)
 
     def fling_candidates(self, frame: RGBDFrame, mask: np.ndarray,
                          last_fling_px: tuple[float, float] | None = None) -> list[GraspAction]:
-        """Flings by each short edge of a diagnosed towel (none otherwise), the grasps moved
+        """Flings by each of the two edges of a diagnosed towel (none otherwise), the grasps moved
         ``edge_inset_px`` toward the towel's centre so the fingers close on cloth. With
         ``last_fling_px`` (the centre of the last fling's grasp line) the edge nearer it comes
         first: a towel flung by one short edge mostly lands with the strip at the other, the free
-        end (development seeds 2010-2024: 10 of 13 such flings)."""
+        end (development census 2010-2024: 10 of 13 such flings)."""
         found = self.diagnose(frame, mask)
         if found is None:
             return []
-        centre = np.mean(np.concatenate(found.short_edges_px), axis=0)
-        edges = list(found.short_edges_px)
+        centre = np.mean(np.concatenate(found.edges_px), axis=0)
+        edges = list(found.edges_px)
         if last_fling_px is not None:
             edges.sort(key=lambda e: float(np.linalg.norm(e.mean(axis=0) - np.asarray(last_fling_px, float))))
         out = []

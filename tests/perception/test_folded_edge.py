@@ -52,7 +52,7 @@ def test_a_strip_folded_back_along_a_short_edge_is_flung_by_the_short_edges(angl
     frame, mask = _frame_mask(cam, _short_edge_strip(0.05, angle))
     det = FoldedEdgeDetector(_template(cam))
     found = det.diagnose(frame, mask)
-    assert found is not None and found.shortfall_m == pytest.approx(0.05, abs=0.01)
+    assert found is not None and found.edge == "short" and found.shortfall_m == pytest.approx(0.05, abs=0.01)
     acts = det.fling_candidates(frame, mask)
     assert len(acts) == 2 and all(a.primitive == "fling" for a in acts)
     short_dir = np.array([-np.sin(angle), np.cos(angle)])  # the short edges run along the towel's y
@@ -79,11 +79,25 @@ def test_the_edge_the_last_fling_held_comes_first():
         assert acts[0].value > acts[1].value
 
 
-def test_a_strip_along_a_long_edge_or_a_pile_is_not_diagnosed():
+def test_a_strip_along_a_long_edge_is_flung_by_the_long_edges():
+    cam = overhead_camera()
+    long_strip = [_rect(-W, W, -H, H - 0.04), _rect(-W, W, H - 0.08, H - 0.04)]
+    frame, mask = _frame_mask(cam, long_strip)
+    found = FoldedEdgeDetector(_template(cam)).diagnose(frame, mask)
+    assert found is not None and found.edge == "long" and found.shortfall_m == pytest.approx(0.04, abs=0.01)
+    acts = FoldedEdgeDetector(_template(cam)).fling_candidates(frame, mask)
+    for a in acts:  # horizontal lines 0.5 m wide
+        assert abs(np.sin(a.angle_rad)) < 0.01 and a.width_px == pytest.approx(0.5 * 500, rel=0.06)
+    assert FoldedEdgeDetector(_template(cam), FoldedEdgeConfig(long_edges=False)).diagnose(frame, mask) is None
+    short = _frame_mask(cam, _short_edge_strip(0.05))
+    assert FoldedEdgeDetector(_template(cam), FoldedEdgeConfig(short_edges=False)).diagnose(*short) is None
+
+
+def test_a_corner_turned_under_or_a_pile_is_not_diagnosed():
     cam = overhead_camera()
     det = FoldedEdgeDetector(_template(cam))
-    long_strip = [_rect(-W, W, -H, H - 0.04), _rect(-W, W, H - 0.08, H - 0.04)]
-    assert det.diagnose(*_frame_mask(cam, long_strip)) is None
+    both_short = [_rect(-W + 0.04, W, -H, H - 0.04)]  # both sides short: not one strip
+    assert det.diagnose(*_frame_mask(cam, both_short)) is None
     # an L-shaped outline fills too little of its rectangle, whatever its sides
     pile = [GarmentOutline("towel", np.array([[-W, H], [0.0, H], [0.0, 0.0], [W - 0.05, 0.0], [W - 0.05, -H],
                                               [-W, -H]]))]

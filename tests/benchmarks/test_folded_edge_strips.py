@@ -14,6 +14,9 @@ def test_strip_folding_mirrors_the_edge_columns_about_the_fold_line():
     g = strip_folded_nodes(flat, 5, 2, "last", 0.0, (0.0, 0.0)).reshape(3, 5, 3)
     # the fold line is the third column from the end (x = 0): the last two land on the first two
     assert np.allclose(g[:, -1, 0], xs[0]) and np.allclose(g[:, -2, 0], xs[1]) and np.allclose(g[:, :3, 0], xs[:3])
+    g = strip_folded_nodes(flat, 5, 1, "first", 0.0, (0.0, 0.0), along="long").reshape(3, 5, 3)
+    assert np.allclose(g[0, :, 1], ys[2]) and np.allclose(g[1:, :, 1].T, ys[1:])  # the first row onto the last
+    assert np.allclose(g[..., 0], flat.reshape(3, 5, 3)[..., 0])
 
 
 @pytest.mark.slow
