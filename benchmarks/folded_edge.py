@@ -7,8 +7,8 @@ one of its short (``--edge short``) or long edges, is turned within 0.3 rad of t
 whose flung edges the arms reach, moved a little, and settles. ``perception.grasping.folded_edge``
 diagnoses it from the overhead mask against the flat capture; then, from the same state, the
 fling candidate holding the unfolded edge and the one holding the folded edge are each run
-through the fling skill. Printed per seed and written to ``DIR/results-<edge>.json`` with the
-provenance block.
+through the fling skill. Printed per seed and written to ``DIR/results.json`` (with the
+provenance block) and ``DIR/results.md``, which ``--render DIR/results.json`` regenerates.
 """
 from __future__ import annotations
 
@@ -128,12 +128,40 @@ def _mean(values) -> float | None:
     return float(np.mean(v)) if v else None
 
 
+def render(data: dict) -> str:
+    """``results.md`` from a ``results.json`` of this benchmark alone."""
+    meta, summary = data["meta"], data["summary"]
+    edge = meta["config"]["edge"]
+    fmt = lambda v: "refused" if v is None else f"{v:.3f}"  # noqa: E731
+    lines = [f"# Towel with a strip folded back along a {edge} edge: fling by the unfolded and by the folded edge",
+             "", "```bash", meta["command"], "```", "",
+             f"Commit `{meta.get('commit', 'unknown')[:7]}`{' (uncommitted changes)' if meta.get('dirty') else ''}; "
+             f"seeds {meta['seeds'][0]}-{meta['seeds'][-1]} ({meta['seed_split']}). Coverage is the simulator's mesh "
+             "coverage after the one fling, each fling from the same start.", "",
+             "| seed | strip rows | coverage before | diagnosed | fling by the unfolded edge | by the folded edge |",
+             "|---|---|---|---|---|---|"]
+    for t in data["trials"]:
+        lines.append(f"| {t['seed']} | {t['strip_rows']} | {t['coverage_before']:.3f} | "
+                     f"{'yes' if t['diagnosed'] else 'no'} | {fmt(t['after_unfolded_edge'])} | "
+                     f"{fmt(t['after_folded_edge'])} |")
+    lines.append(f"| mean | | {summary['mean_coverage_before']:.3f} | {summary['diagnosed']}/{summary['trials']} | "
+                 f"{fmt(summary['mean_after_unfolded_edge'])} | {fmt(summary['mean_after_folded_edge'])} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description="Flings of a towel with a short edge folded back, by each short edge")
+    from executive.evaluate import render_command
+
+    argv = sys.argv[1:] if argv is None else argv
+    rc = render_command(argv, lambda path: render(json.loads(path.read_text())))
+    if rc is not None:
+        return rc
+    ap = argparse.ArgumentParser(description="Flings of a towel with an edge folded back, by each of the two edges")
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--first-seed", type=int, default=2000)
     ap.add_argument("--edge", choices=("short", "long"), default="short", help="the edge the strip lies along")
-    ap.add_argument("--out", type=Path, default=None, help="write results-<edge>.json with the provenance block here")
+    ap.add_argument("--out", type=Path, default=None, help="write results.json (with the provenance block) and "
+                    "results.md here")
     args = ap.parse_args(argv)
     if args.seeds < 1:
         print(f"benchmarks.folded_edge: --seeds must be >= 1, got {args.seeds}", file=sys.stderr)
@@ -145,7 +173,7 @@ def main(argv=None) -> int:
         trials.append(t)
         fmt = lambda v: "refused" if v is None else f"{v:.3f}"  # noqa: E731
         print(f"seed {s}: strip of {t.strip_rows} row(s), coverage {t.coverage_before:.3f}, "
-              + (f"diagnosed (long side {t.shortfall_m * 100:.1f} cm short); fling by the unfolded edge -> "
+              + (f"diagnosed ({t.shortfall_m * 100:.1f} cm short across the edges); fling by the unfolded edge -> "
                  f"{fmt(t.after_unfolded_edge)}, by the folded edge -> {fmt(t.after_folded_edge)}"
                  if t.diagnosed else "not diagnosed"), flush=True)
     summary = {"diagnosed": sum(t.diagnosed for t in trials), "trials": len(trials),
@@ -161,12 +189,15 @@ def main(argv=None) -> int:
         from skills.config import FlingConfig
 
         config = {"edge": args.edge, "folded_edge": to_plain(FoldedEdgeConfig()), "fling": to_plain(FlingConfig())}
-        meta = describe(config, sys.argv[1:] if argv is None else argv, "benchmarks.folded_edge", seeds, {})
+        meta = describe(config, argv, "benchmarks.folded_edge", seeds, {})
+        rows = {"coverage before": {"now": summary["mean_coverage_before"]},
+                "after fling by the unfolded edge": {"now": summary["mean_after_unfolded_edge"]},
+                "after fling by the folded edge": {"now": summary["mean_after_folded_edge"]}}
+        data = {"meta": dict(meta), "rows": rows, "summary": summary, "trials": [asdict(t) for t in trials]}
         args.out.mkdir(parents=True, exist_ok=True)
-        path = args.out / f"results-{args.edge}.json"
-        path.write_text(json.dumps(
-            {"meta": dict(meta), "summary": summary, "trials": [asdict(t) for t in trials]}, indent=1) + "\n")
-        print(f"wrote {path}")
+        (args.out / "results.json").write_text(json.dumps(data, indent=1) + "\n")
+        (args.out / "results.md").write_text(render(json.loads(json.dumps(data))))
+        print(f"wrote {args.out / 'results.json'} and results.md")
     return 0
 
 

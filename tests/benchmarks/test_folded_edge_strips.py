@@ -27,6 +27,19 @@ def test_the_fling_by_the_unfolded_edge_opens_the_strip():
     assert t.after_folded_edge is None  # not run
 
 
+def test_results_md_regenerates_from_results_json(tmp_path, monkeypatch, capsys):
+    import benchmarks.folded_edge as fe
+
+    fake = fe.FoldedEdgeTrial(2000, 2, 0.9, True, 0.048, 0.95, 0.65)
+    monkeypatch.setattr(fe, "run_trial", lambda seed, along="short": fake)
+    assert main(["--seeds", "1", "--out", str(tmp_path)]) == 0
+    written = (tmp_path / "results.md").read_bytes()
+    assert b"| 2000 | 2 | 0.900 | yes | 0.950 | 0.650 |" in written
+    (tmp_path / "results.md").write_text("edited by hand")
+    assert main(["--render", str(tmp_path / "results.json")]) == 0
+    assert (tmp_path / "results.md").read_bytes() == written
+
+
 def test_bad_seed_count_is_one_line_and_the_usage_code(capsys):
     assert main(["--seeds", "0"]) == 2
     assert "--seeds must be >= 1" in capsys.readouterr().err
