@@ -112,8 +112,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--paper-gate", action="store_true",
                    help="the paper's unfold loop exactly: gate = coverage > S2 and keypoints seen (no towel "
                         "flat bar of 0.9), no stall-escape fling, no quasi-static override when the body lies "
-                        "registered in place, Eq. 4 drags whenever d_ss < d0 (no 10 %% tolerance) (all four "
-                        "are our additions, on by default)")
+                        "registered in place, no folded-edge fling of a towel, Eq. 4 drags whenever d_ss < d0 "
+                        "(no 10 %% tolerance) (all five are our additions, on by default)")
     # record, not enforce, by default: the measured joints of a fling's lay-down with the towel held
     # reach 1.2 x the acceleration limit the commanded trajectory keeps (crumpled towel, seed 2000),
     # and enforcing that stopped the episode after its first action.
@@ -197,7 +197,8 @@ def parse_options(argv: list[str] | None) -> RunOptions:
         unfold = replace(unfold, flat_gate=PAPER_GATE, stall_escape=replace(unfold.stall_escape, enabled=False),
                          policy=replace(unfold.policy, drag_below_ratio=1.0))
     if a.paper_gate:
-        unfold = replace(unfold, body_in_place=replace(unfold.body_in_place, enabled=False))
+        unfold = replace(unfold, body_in_place=replace(unfold.body_in_place, enabled=False),
+                         folded_edge=replace(unfold.folded_edge, enabled=False))
     if a.no_restore:
         unfold = replace(unfold, restore=None)
     config = replace(base, seed=a.seed, unfold=unfold)

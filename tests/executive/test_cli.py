@@ -88,11 +88,11 @@ def test_paper_gate_turns_our_unfold_additions_off():
     from trees.gate import PAPER_GATE
 
     ours = parse_options(["--tree", "fold_towel"]).config.unfold
-    assert ours.flat_gate.bar_for("towel") == 0.9 and ours.stall_escape.enabled
+    assert ours.flat_gate.bar_for("towel") == 0.9 and ours.stall_escape.enabled and ours.folded_edge.enabled
     assert ours.policy.drag_below_ratio == 0.9
     paper = parse_options(["--tree", "fold_towel", "--paper-gate"]).config.unfold
     assert paper.flat_gate == PAPER_GATE and paper.flat_gate.bar_for("towel") is None
-    assert not paper.stall_escape.enabled
+    assert not paper.stall_escape.enabled and not paper.folded_edge.enabled
     assert paper.policy.drag_below_ratio == 1.0
 
 
