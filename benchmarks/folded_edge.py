@@ -133,7 +133,7 @@ def render(data: dict) -> str:
     meta, summary = data["meta"], data["summary"]
     edge = meta["config"]["edge"]
     fmt = lambda v: "refused" if v is None else f"{v:.3f}"  # noqa: E731
-    lines = [f"# Towel with a strip folded back along a {edge} edge: fling by the unfolded and by the folded edge",
+    lines = [f"# Towel with an edge folded back: one fling by the unfolded and by the folded edge ({edge} edges)",
              "", "```bash", meta["command"], "```", "",
              f"Commit `{meta.get('commit', 'unknown')[:7]}`{' (uncommitted changes)' if meta.get('dirty') else ''}; "
              f"seeds {meta['seeds'][0]}-{meta['seeds'][-1]} ({meta['seed_split']}). Coverage is the simulator's mesh "
