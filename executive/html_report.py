@@ -393,8 +393,8 @@ def explain_choice(choice: dict | None, row: dict, summary: dict) -> list[str]:
         if choice.get("stall_escape"):
             lines.append("stall escape: the quasi-static actions stalled, so a fling (not drawn)")
         elif choice.get("folded_edge"):
-            lines.append("the towel lies open but for a strip folded back along an edge: a fling by an edge "
-                         "across it (not drawn)")
+            lines.append("the towel lies open but for a strip folded back along an edge: a fling by that edge or "
+                         "the one opposite (not drawn)")
         elif choice.get("body_in_place"):
             lines.append("Eq. 3 drew a fling, but the body lies on its registered place and a part does not: "
                          "quasi-static instead")

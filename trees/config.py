@@ -205,8 +205,8 @@ class UnfoldConfig:
     # template (perception.grasping.restore); None: the outline policy's candidates alone.
     restore: RestoreConfig | None = field(default_factory=RestoreConfig)
     body_in_place: BodyInPlaceConfig = field(default_factory=BodyInPlaceConfig)
-    # A towel open but for a strip folded back along one short edge is flung by a short edge,
-    # not pulled (pulls slide both layers; perception.grasping.folded_edge). Only in "multi".
+    # A towel open but for a strip folded back along one edge is flung by that edge or the one
+    # opposite, not pulled (pulls slide both layers; perception.grasping.folded_edge). Only in "multi".
     folded_edge: FoldedEdgeConfig = field(default_factory=FoldedEdgeConfig)
 
     def __post_init__(self):

@@ -151,7 +151,7 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         # (setup(flat_template=...)); restore_config None switches them off.
         self.restore_config = restore_config
         self.restore: RestorePlanner | None = None
-        # A towel with a short edge folded back is flung by its short edges first (built in setup)
+        # A towel with an edge folded back is flung by that edge or the one opposite first (built in setup)
         self.folded_edge_config = folded_edge
         self.folded_edge: FoldedEdgeDetector | None = None
         self.bb = self.attach_blackboard_client(name=name)

@@ -118,7 +118,7 @@ class PrimitiveChoice:
     # so the other arm pins the body while it is pulled out (perception.grasping.restore)
     restore_drag: bool = False
     # a fling although Eq. 3 / Eq. 4 said quasi-static: the towel lies open but for a strip folded
-    # back along a short edge, which pulls do not unfold (perception.grasping.folded_edge)
+    # back along an edge, which pulls do not unfold (perception.grasping.folded_edge)
     folded_edge: bool = False
 
 
@@ -215,7 +215,7 @@ class ChoosePrimitive(py_trees.behaviour.Behaviour):
             ", quasi-static actions stalled" if choice.stall_escape else "") + (
             ", body in place, a part is not" if choice.body_in_place else "") + (
             ", dragged: the part lies over or under the body" if choice.restore_drag else "") + (
-            ", a short edge lies folded back" if choice.folded_edge else "")
+            ", an edge lies folded back" if choice.folded_edge else "")
         return Status.SUCCESS
 
     def _cooling(self) -> bool:
