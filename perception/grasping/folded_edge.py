@@ -5,10 +5,11 @@ strip's width, the other not. Pick & place cannot unfold the strip: its two laye
 other, and a pull at the outline takes the fold line and slides both. Flung by the edge opposite
 the strip, the towel hangs with the strip at its bottom, where gravity opens it; flung by the
 folded edge, the strip stays folded and more cloth folds under on landing (one fling from eight
-such states per edge, docs/results/folded-edge-fling: a strip along a long edge 0.852 -> 0.904 by
-the unfolded edge, 0.807 by the folded one). Which of the two edges is folded the camera cannot tell (the
-layers lie at one height, the detector finds corners at both ends), so both are offered, the
-edge the last fling held first (the strip mostly forms at the free end).
+such states each, docs/results/folded-edge-fling: along a short edge 0.881 -> 0.939 by the
+unfolded edge, 0.719 by the folded one; along a long edge 0.852 -> 0.904 and 0.807). Which of the
+two edges is folded the camera cannot tell (the layers lie at one height, the detector finds
+corners at both ends), so both are offered, the edge the last fling held first (the strip mostly
+forms at the free end).
 """
 from __future__ import annotations
 
