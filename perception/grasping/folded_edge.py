@@ -119,7 +119,8 @@ class FoldedEdgeDetector:
         ``edge_inset_px`` toward the towel's centre so the fingers close on cloth. With
         ``last_fling_px`` (the centre of the last fling's grasp line) the edge nearer it comes
         first: a towel flung by one short edge mostly lands with the strip at the other, the free
-        end (development census 2010-2024: 10 of 13 such flings)."""
+        end (development census 2010-2024: 9 of the 10 flings by one short edge that left a strip at one
+        end only)."""
         found = self.diagnose(frame, mask)
         if found is None:
             return []
