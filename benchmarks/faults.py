@@ -1,10 +1,12 @@
 """Fault campaign: ``python -m benchmarks.faults [--episodes 200] [--backend fake|pybullet] [--tree unfold]
-[--types slip,stop_short,...] [--out docs/results/faults]``.
+[--types slip,stop_short,...] [--out docs/results/faults]``; ``--render DIR/results.json`` writes
+``DIR/results.md`` again from the record alone.
 
 Runs ``--episodes`` episodes of ``executive.run``, one injected fault each (``executive.faults``),
 the fault types in turn, on the development seeds (``executive.seeds``): the seed picks the
 episode's ``--seed`` and draws the fault's moment (a motion step in 1-300, or an overhead capture
-in 2-8; a slip's grippers; a bad frame's kind). Prints per fault type:
+in 2-8; a slip's grippers; a bad frame's kind; how far an off-view fault slides the cloth). Prints
+per fault type:
 
 - ``injected``: the fault fired (its moment came before the episode ended);
 - ``recovered``: the episode went on after it (another skill started, or the tree succeeded);
@@ -13,8 +15,12 @@ in 2-8; a slip's grippers; a bad frame's kind). Prints per fault type:
 - ``crashed``: an exception escaped ``executive.run.main``, another exit code, or no summary;
 - ``hung``: the episode did not end within ``--episode-timeout`` wall seconds;
 - ``detected``: the episode's record names the fault: a failed action's or the episode's reason,
-  or, in its trace, an action's failure category (a skill that stopped short) or a frame fault an
-  observation met (``trees.observe``'s ``/observation/frame_faults``, recovered ones included).
+  or, in its trace, an action's failure category (a skill that stopped short), a frame fault an
+  observation met (``trees.observe``'s ``/observation/frame_faults``, recovered ones included) or
+  an observation whose mask the image border cut (``/observation/view_cut``).
+
+A scheduled fault the backend cannot produce (an off-view fault on a backend that cannot move its
+cloth) is not injected; its run records why (``not_injectable``).
 
 Writes ``results.json`` (``rows``: fault type -> those counts, ``runs``: one record per episode,
 ``meta``) and ``results.md`` into ``--out``.
@@ -44,7 +50,7 @@ from executive.faults import FaultSchedule, FaultType, FaultyBackend
 from executive.loop import watchdog_defaults
 from executive.seeds import development_seeds, split_of_all
 from skills.errors import FailureCategory
-from trees.keys import ACTION_LOG_KEY
+from trees.keys import ACTION_LOG_KEY, OBS_VIEW_CUT_KEY
 from trees.observe import OBS_FRAME_FAULTS_KEY
 
 DEFAULT_OUT = Path("docs") / "results" / "faults"
@@ -55,6 +61,7 @@ SIGNATURES = {
     FaultType.STOP_SHORT: ("away from the current joints",),
     FaultType.BAD_FRAME: ("stale frame", "bad frame"),
     FaultType.BACKEND_EXCEPTION: ("InjectedBackendError",),
+    FaultType.OFF_VIEW: ("cloth out of view",),
     FaultType.HUNG: ("hung: no progress",),
 }
 RESPONSES = (
@@ -77,6 +84,17 @@ RESPONSES = (
     "- backend_exception: the skill leaf's guard turns it into a backend failure and the episode stops "
     "at once (a broken robot is not retried); outside a leaf's guard the tick loop ends the episode as "
     "ERROR.",
+    "- off_view: the cloth slides 0.3-0.5 m across the table (along y, where the table reaches past the "
+    "view) just before an overhead capture. The Observe leaf finds its mask cut by the image border "
+    "(`ObserveConfig.view_cut_min_px`, 8 mask pixels or more on a border row or column) and records it "
+    "(`/observation/view_cut`); the unfold gate stays shut while it is cut, and the tree "
+    "(`trees.recentre`) carries the visible cloth toward the view centre with a low pick & place "
+    "(`perception.grasping.recentre`: picks on the cloth's leading side, two arms first, the carry "
+    "centring the visible part; only candidates the arms can execute), observes again and carries again "
+    "while it is still cut, up to 3 times (`RecentreConfig.max_recentres`), then goes on. With nothing "
+    "graspable or within reach, or still cut after those, the episode fails with a reason that starts "
+    "\"cloth out of view\". The fake backend's box moves only by the recentre's place minus its pick, so "
+    "`recovered` here says the tree brought it back, not how well a real cloth follows a carry.",
     "- hung: the tick loop's watchdog ends the episode as HUNG (backend clock still for 200 ticks and, "
     "on the fake backend, 0.2 s of wall time).",
 )
@@ -139,9 +157,10 @@ def _pybullet_services(schedule):
 
 
 def _traced(trace_path: Path) -> dict:
-    """From an episode's trace.jsonl: the frame fault kinds its observations met and the failure
-    categories of its actions (the last action log)."""
-    found = {"frame_faults": set(), "categories": set()}
+    """From an episode's trace.jsonl: the frame fault kinds its observations met, how many times an
+    observation's mask was cut by the view, and the failure categories of its actions (the last
+    action log)."""
+    found = {"frame_faults": set(), "categories": set(), "view_cuts": 0}
     if not trace_path.exists():
         return found
     log = []
@@ -149,6 +168,8 @@ def _traced(trace_path: Path) -> dict:
         board = json.loads(line).get("blackboard", {})
         for fault in board.get(OBS_FRAME_FAULTS_KEY) or ():
             found["frame_faults"].add(fault.get("kind"))
+        if board.get(OBS_VIEW_CUT_KEY):
+            found["view_cuts"] += 1
         log = board.get(ACTION_LOG_KEY, log) or log
     found["categories"] = {r.get("category") for r in log if isinstance(r, dict)} - {"", None}
     return found
@@ -158,6 +179,8 @@ def _named(kind: FaultType, summary: dict, traced: dict) -> bool:
     if kind is FaultType.BAD_FRAME and traced["frame_faults"]:
         return True
     if kind is FaultType.STOP_SHORT and FailureCategory.STOPPED_SHORT.value in traced["categories"]:
+        return True
+    if kind is FaultType.OFF_VIEW and traced["view_cuts"]:
         return True
     texts = [summary.get("failure_reason") or ""] + [r.get("reason") or "" for r in summary.get("action_log", [])]
     return any(sig in t for t in texts for sig in SIGNATURES[kind])
@@ -204,6 +227,7 @@ def run_one(index: int, seed: int, kind: FaultType, tree: str, backend_kind: str
     log = backend.log if backend is not None else []
     record["injected"] = bool(log)
     record["detail"] = log[0].detail if log else ""
+    record["not_injectable"] = "; ".join(why for _, why in getattr(backend, "not_injectable", ()))
     record.update(exit_code=rc, hung=hung, crash=crash, stderr=err.getvalue()[-500:])
     record["status"] = summary.get("status") if summary else None
     record["failure_reason"] = summary.get("failure_reason") if summary else None
@@ -221,6 +245,7 @@ def run_one(index: int, seed: int, kind: FaultType, tree: str, backend_kind: str
         summary["status"] == "SUCCESS" or (after is not None and started() > after))
     record["detected"] = bool(log) and summary is not None and _named(kind, summary, traced)
     record["frame_faults"] = sorted(traced["frame_faults"])
+    record["view_cuts"] = traced["view_cuts"]
     return record
 
 
@@ -249,13 +274,28 @@ def render_md(result: dict) -> str:
             total[c] += row[c]
     rate = f"{total['recovered'] / total['injected']:.0%}" if total["injected"] else "n/a"
     lines.append("| **all** | " + " | ".join([str(total["episodes"]), *(str(total[c]) for c in COLUMNS), rate]) + " |")
-    lines += ["", "Columns: see the docstring of `benchmarks/faults.py`. The cloth ending off the table or out of "
-                  "view (issue 23's fault (e)) is not injected: a wrapper around the backend cannot move the cloth.",
-              "", "## The responses", "", *RESPONSES]
+    skipped = [r for r in result["runs"] if r.get("not_injectable")]
+    lines += ["", "Columns: see the docstring of `benchmarks/faults.py`. The off-view fault (issue 23's (e), the "
+                  "cloth partly out of the camera's view) slides the cloth through the backend's optional "
+                  "`displace_cloth`, which the fake cell and the dry-run world have."]
+    if skipped:
+        lines += ["", f"{len(skipped)} scheduled fault{'s' if len(skipped) > 1 else ''} could not be injected "
+                      f"(not counted as injected): {skipped[0]['not_injectable']}."]
+    lines += ["", "## The responses", "", *RESPONSES]
     return "\n".join(lines) + "\n"
 
 
+def render(path: Path) -> str:
+    """``results.md`` from a ``results.json`` of this campaign alone."""
+    return render_md(json.loads(path.read_text()))
+
+
 def main(argv: list[str] | None = None) -> int:
+    from executive.evaluate import render_command
+
+    rc = render_command(sys.argv[1:] if argv is None else list(argv), render)
+    if rc is not None:
+        return rc
     p = argparse.ArgumentParser(prog="python -m benchmarks.faults", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--episodes", type=int, default=200)
@@ -292,9 +332,8 @@ def main(argv: list[str] | None = None) -> int:
     argv_ = sys.argv[1:] if argv is None else list(argv)
     meta = {"command": " ".join(["python", "-m", "benchmarks.faults", *argv_]), **git_state(),
             "episodes": a.episodes, "backend": a.backend, "tree": a.tree, "seeds": seeds,
-            "seed_split": split_of_all(seeds), "episode_timeout_s": timeout, "wall_s": time.perf_counter() - t0,
-            "not_injected": {"off_table": "needs the simulator to move the cloth; not in the backend wrapper"}}
-    result = {"meta": meta, "rows": rows, "runs": runs}
+            "seed_split": split_of_all(seeds), "episode_timeout_s": timeout, "wall_s": time.perf_counter() - t0}
+    result = json.loads(json.dumps({"meta": meta, "rows": rows, "runs": runs}))  # as --render reads it back
     header = ["fault type", "episodes", *COLUMNS]
     print("  ".join(f"{h:>17}" for h in header))
     for name, row in rows.items():

@@ -10,19 +10,23 @@ Fault types (``FaultType``):
 - ``bad_frame``: the scheduled overhead capture comes back with NaN depth, zero depth, a bare
   table (nothing to segment: an empty mask) or unchanged from the previous capture (stale).
 - ``backend_exception``: the backend raises ``InjectedBackendError`` in the middle of a motion.
+- ``off_view``: just before the scheduled overhead capture, the cloth slides ``shift_m`` across the
+  table, so that part of it lies outside the overhead camera's view. The wrapped backend must offer
+  the optional ``displace_cloth(dx_m, dy_m)`` (the dry-run world and the test cells do; a real cell
+  cannot move its cloth on command); without it the fault is not injectable and goes to
+  ``not_injectable`` with the reason, never to ``log``. It waits for a capture with the arms still
+  and the grippers empty: a cloth in a gripper does not slide.
 - ``hung``: from the scheduled motion step on, ``step`` makes no progress: the clock stops and the
   motion never finishes (``executive.loop``'s watchdog is what must notice).
 
-Not here: the cloth ending partly off the table or out of the camera's view (issue 23's (e)); that
-needs the simulator to move the cloth, which a wrapper around the backend interface cannot do.
-
 Motion steps count the ``step`` calls made while an ``execute`` is in progress (holds excluded),
-from 1 over the whole episode; captures count ``capture`` calls from 1. Every fault fires once;
-``log`` records each one that fired (a fault whose moment never comes is not injected).
+from 1 over the whole episode; captures count overhead ``capture`` calls from 1. Every fault fires
+once; ``log`` records each one that fired (a fault whose moment never comes is not injected).
 """
 from __future__ import annotations
 
 import enum
+import math
 import random
 from dataclasses import dataclass, replace
 
@@ -37,11 +41,18 @@ class FaultType(enum.Enum):
     STOP_SHORT = "stop_short"
     BAD_FRAME = "bad_frame"
     BACKEND_EXCEPTION = "backend_exception"
+    OFF_VIEW = "off_view"
     HUNG = "hung"
 
 
 FRAME_FAULTS = ("nan_depth", "zero_depth", "empty_mask", "stale")
 _MOTION_FAULTS = (FaultType.SLIP, FaultType.STOP_SHORT, FaultType.BACKEND_EXCEPTION, FaultType.HUNG)
+# off_view's draw: along the world y axis, 0.3-0.5 m either way. The table reaches past the overhead
+# view only there (the dry-run's: 0.8 m half-depth, of which the camera sees 0.47 m); along x the arm
+# bases stand at the view's edge. A flat dry-run towel (0.4 m deep) lying at the centre then has
+# 8-58 % of its depth out of view and stays on the table; the test cells' box 23-57 %. A small
+# crumpled pile may stay in view, and then there is nothing to detect.
+_OFF_VIEW_SHIFT_M = (0.3, 0.5)
 
 
 class InjectedBackendError(FabricFoldError):
@@ -51,9 +62,10 @@ class InjectedBackendError(FabricFoldError):
 @dataclass(frozen=True)
 class Fault:
     kind: FaultType
-    at: int  # motion step (slip, stop_short, backend_exception, hung) or capture number (bad_frame), from 1
+    at: int  # motion step (slip, stop_short, backend_exception, hung) or capture number (bad_frame, off_view), from 1
     arms: tuple[str, ...] = ARMS  # slip: the grippers that lose the cloth
     frame: str = "nan_depth"  # bad_frame: one of FRAME_FAULTS
+    shift_m: tuple[float, float] = (0.0, 0.3)  # off_view: (dx, dy) the cloth slides, world frame
 
     def __post_init__(self):
         if not isinstance(self.kind, FaultType):
@@ -66,12 +78,20 @@ class Fault:
             raise ConfigError(f"Fault.frame must be one of {FRAME_FAULTS}, got {self.frame!r}")
         if self.kind is FaultType.BAD_FRAME and self.frame == "stale" and self.at < 2:
             raise ConfigError("a stale frame repeats an earlier capture: Fault.at must be >= 2")
+        shift = tuple(self.shift_m)
+        if len(shift) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in shift):
+            raise ConfigError(f"Fault.shift_m must be two finite numbers (dx, dy) in metres, got {self.shift_m!r}")
+        if self.kind is FaultType.OFF_VIEW and shift == (0.0, 0.0):
+            raise ConfigError("an off_view fault must move the cloth: Fault.shift_m is (0, 0)")
 
     def describe(self) -> str:
         if self.kind is FaultType.SLIP:
             return f"slip ({'+'.join(self.arms)}) at motion step {self.at}"
         if self.kind is FaultType.BAD_FRAME:
             return f"bad frame ({self.frame}) at capture {self.at}"
+        if self.kind is FaultType.OFF_VIEW:
+            dx, dy = self.shift_m
+            return f"off view (cloth moved {dx:+.2f}, {dy:+.2f} m) at capture {self.at}"
         return f"{self.kind.value} at motion step {self.at}"
 
 
@@ -94,6 +114,10 @@ class FaultSchedule:
             kind = rng.choice(kinds)
             if kind is FaultType.BAD_FRAME:
                 faults.append(Fault(kind, rng.randint(*captures), frame=rng.choice(FRAME_FAULTS)))
+            elif kind is FaultType.OFF_VIEW:
+                at = rng.randint(*captures)
+                dy = rng.choice((-1.0, 1.0)) * round(rng.uniform(*_OFF_VIEW_SHIFT_M), 3)
+                faults.append(Fault(kind, at, shift_m=(0.0, dy)))
             else:
                 arms = rng.choice((("left",), ("right",), ARMS)) if kind is FaultType.SLIP else ARMS
                 faults.append(Fault(kind, rng.randint(*motion_steps), arms=arms))
@@ -127,7 +151,10 @@ class FaultyBackend:
         self.schedule = schedule
         self.control_period_s = inner.control_period_s
         self.log: list[InjectedFault] = []
-        self._pending: list[Fault] = list(schedule.faults)
+        # (fault, why) for the scheduled faults ``inner`` cannot produce: never pending, never logged
+        self.not_injectable: tuple[tuple[Fault, str], ...] = tuple(
+            (f, why) for f in schedule.faults if (why := self._cannot(f)))
+        self._pending: list[Fault] = [f for f in schedule.faults if not self._cannot(f)]
         self._motion: _Motion | None = None
         self._motion_steps = 0
         self._captures = 0
@@ -135,6 +162,13 @@ class FaultyBackend:
         self._last_frame = None
 
     # ---- faults -------------------------------------------------------------------------------
+    def _cannot(self, fault: Fault) -> str:
+        """Why ``inner`` cannot produce ``fault`` ("" when it can)."""
+        if fault.kind is FaultType.OFF_VIEW and not callable(getattr(self.inner, "displace_cloth", None)):
+            return (f"{type(self.inner).__name__} cannot move the cloth (no displace_cloth(dx_m, dy_m)): "
+                    f"{fault.describe()} not injectable")
+        return ""
+
     def _due(self, kinds, count: int) -> list[Fault]:
         return [f for f in self._pending if f.kind in kinds and f.at <= count]
 
@@ -215,10 +249,11 @@ class FaultyBackend:
         return self.inner.is_holding(arm)
 
     def capture(self, camera: str = "overhead"):
-        frame = self.inner.capture(camera)
         if camera != "overhead":
-            return frame
+            return self.inner.capture(camera)
         self._captures += 1
+        self._displace_due()
+        frame = self.inner.capture(camera)
         previous, self._last_frame = self._last_frame, frame
         for fault in self._due((FaultType.BAD_FRAME,), self._captures):
             if fault.frame == "stale":
@@ -230,6 +265,15 @@ class FaultyBackend:
             self._fired(fault, f"capture {self._captures}: {fault.frame.replace('_', ' ')}")
             return _spoil(frame, fault.frame)
         return frame
+
+    def _displace_due(self) -> None:
+        """Slide the cloth for a due off_view fault, between motions and with nothing held."""
+        for fault in self._due((FaultType.OFF_VIEW,), self._captures):
+            if self.inner.busy or any(self.inner.is_holding(a) for a in ARMS):
+                continue  # a later capture, once the arms are still and the grippers empty
+            dx, dy = fault.shift_m
+            self.inner.displace_cloth(float(dx), float(dy))
+            self._fired(fault, f"cloth moved ({dx:+.2f}, {dy:+.2f}) m across the table before capture {self._captures}")
 
     def camera(self, name: str = "overhead"):
         return self.inner.camera(name)

@@ -375,6 +375,9 @@ def explain_choice(choice: dict | None, row: dict, summary: dict) -> list[str]:
     phase = row.get("phase")
     if phase == "fold":
         return ["a step of the fold sequence (planned from the keypoints; no Eq. 3/Eq. 4 choice)"]
+    if phase == "recentre":
+        return ["the image border cut the cloth's mask: a carry back toward the view centre (trees.recentre; "
+                "no Eq. 3/Eq. 4 choice)"]
     if not isinstance(choice, dict):
         return ["primitive choice not recorded (no /unfold/primitive in the trace)"]
     config = _dict(summary.get("config"))

@@ -401,6 +401,20 @@ class PybulletWorld:
         self._prev_nodes = self.cloth.nodes_m()
         self._touch()
 
+    def displace_cloth(self, dx_m: float, dy_m: float) -> None:
+        """Slide the whole cloth across the table by (dx, dy) metres, as it lies (velocities zeroed):
+        the optional backend method ``executive.faults`` uses to put the cloth partly out of the
+        camera's view. Refused while the arms move or a gripper holds cloth. One physics step
+        follows (the clock moves on by it), because the renderer draws a soft body as of the last
+        step; a cloth moved past the table's edge falls, and the world reports it (``ClothUnstable``)."""
+        d = np.array([dx_m, dy_m, 0.0], dtype=float)
+        if not np.all(np.isfinite(d)):
+            raise ConfigError(f"displace_cloth needs finite dx_m, dy_m, got {dx_m!r}, {dy_m!r}")
+        if self.busy or self._holding_any():
+            raise SimError("displace_cloth while the arms move or a gripper holds cloth")
+        self.set_cloth_state(self.cloth.nodes_m() + d)
+        self.step_physics(1)
+
     def set_joint_positions_rad(self, q14) -> None:
         """Teleport the arms (setup and tests). Refused while busy or holding cloth."""
         if self.busy or self._holding_any():

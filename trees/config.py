@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 from kinematics.errors import ConfigError
 from perception.grasping.folded_edge import FoldedEdgeConfig
+from perception.grasping.recentre import RecentreConfig
 from perception.grasping.restore import RestoreConfig
 from perception.keypoints.base import KEYPOINT_NAMES
 from trees.gate import FlatGateConfig
@@ -208,6 +209,9 @@ class UnfoldConfig:
     # A towel open but for a strip folded back along one edge is flung by that edge or the one
     # opposite, not pulled (pulls slide both layers; perception.grasping.folded_edge). Only in "multi".
     folded_edge: FoldedEdgeConfig = field(default_factory=FoldedEdgeConfig)
+    # A cloth the image border cuts is carried back toward the view centre before the unfold goes
+    # on (trees.recentre); None: the cut is recorded and nothing is done about it.
+    recentre: RecentreConfig | None = field(default_factory=RecentreConfig)
 
     def __post_init__(self):
         for name in ("max_actions", "max_failures_in_row", "grasp_candidates", "candidate_oversample"):

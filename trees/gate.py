@@ -16,7 +16,7 @@ from perception.grasping.geometric import MaskGeometry
 from perception.grasping.towel_corners import complete_from_outline, drop_interior_corners
 from perception.keypoints.base import KEYPOINT_NAMES, KeypointSet
 from perception.keypoints.ordering import missing_towel_corner
-from trees.keys import OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY
+from trees.keys import OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY, OBS_VIEW_CUT_KEY
 
 
 @dataclass(frozen=True)
@@ -96,19 +96,31 @@ def is_unfolded(coverage: float, detected: tuple[str, ...], s2: float, needed: t
 
 
 class Unfolded(py_trees.behaviour.Behaviour):
-    def __init__(self, name: str, s2: float, needed: tuple[str, ...], flat: FlatGateConfig | None = None):
+    """``in_view_required``: shut while the latest observation's mask is cut by the image border
+    (``/observation/view_cut``). The coverage and keypoints of a cloth partly out of view are not
+    the cloth's, and the gate is re-checked every tick, so an open gate would halt the recentre
+    that is bringing the cloth back (``trees.recentre``)."""
+
+    def __init__(self, name: str, s2: float, needed: tuple[str, ...], flat: FlatGateConfig | None = None,
+                 in_view_required: bool = False):
         super().__init__(name=name)
         self.s2 = s2
         self.needed = tuple(needed)
         self.flat = flat or FlatGateConfig()
+        self.in_view_required = in_view_required
         self.bb = self.attach_blackboard_client(name=name)
         self.bb.register_key(OBS_COVERAGE_KEY, access=Access.READ)
         self.bb.register_key(OBS_KEYPOINTS_KEY, access=Access.READ)
         self.bb.register_key(OBS_MASK_KEY, access=Access.READ)
+        self.bb.register_key(OBS_VIEW_CUT_KEY, access=Access.READ)
 
     def update(self) -> Status:
         if not (self.bb.exists(OBS_COVERAGE_KEY) and self.bb.exists(OBS_KEYPOINTS_KEY)):
             self.feedback_message = "no observation yet"
+            return Status.FAILURE
+        cut = self.bb.get(OBS_VIEW_CUT_KEY) if self.bb.exists(OBS_VIEW_CUT_KEY) else None
+        if self.in_view_required and cut is not None:
+            self.feedback_message = f"cloth out of view: {cut.reason}"
             return Status.FAILURE
         coverage = self.bb.get(OBS_COVERAGE_KEY)
         keypoints = self.bb.get(OBS_KEYPOINTS_KEY)

@@ -10,6 +10,10 @@ from skills.params import OBS_FRAME_KEY, OBS_MASK_KEY, SKILL_RESULT_KEY
 OBS_COVERAGE_KEY = "/observation/coverage"      # float, Eq. 1
 OBS_KEYPOINTS_KEY = "/observation/keypoints"    # perception.keypoints.base.KeypointSet
 OBS_COUNT_KEY = "/observation/count"            # int, incremented by every Observe
+# perception.grasping.recentre.ViewCut of the latest observation, None when the cloth lies inside
+# the view. Written by trees.observe.Observe beside /observation/frame_faults; spelled here because
+# the unfold gate reads it too, and trees.observe imports trees.config, which imports trees.gate.
+OBS_VIEW_CUT_KEY = "/observation/view_cut"
 
 PRIMITIVE_KEY = "/unfold/primitive"             # trees.policy.PrimitiveChoice of the current action
 CANDIDATES_KEY = "/unfold/candidates"           # tuple[GraspAction, ...], best first
@@ -34,10 +38,14 @@ PARAMS_KEYS = {
     "pick_drag": "/skill/params/pick_drag",
     "fold": "/skill/params/fold",
 }
+# The recentre's pick & place (trees.recentre) has a key of its own: the unfold's pick & place
+# parameters stay what the unfold last chose.
+RECENTRE_PARAMS_KEY = "/skill/params/recentre"
 
 __all__ = [
     "OBS_FRAME_KEY", "OBS_MASK_KEY", "SKILL_RESULT_KEY", "OBS_COVERAGE_KEY", "OBS_KEYPOINTS_KEY",
-    "OBS_COUNT_KEY", "PRIMITIVE_KEY", "CANDIDATES_KEY", "INVALID_KEY", "CANDIDATE_INDEX_KEY", "FALLBACK_KEY", "REFUSED_KEY",
+    "OBS_COUNT_KEY", "OBS_VIEW_CUT_KEY", "PRIMITIVE_KEY", "CANDIDATES_KEY", "INVALID_KEY", "CANDIDATE_INDEX_KEY",
+    "FALLBACK_KEY", "REFUSED_KEY",
     "SKIPPED_KEY", "ACTIONS_KEY", "FAILURES_IN_ROW_KEY", "FAILURE_REASON_KEY", "ACTION_LOG_KEY", "FOLDED_KEY",
-    "ATTEMPT_KEY", "PARAMS_KEYS",
+    "ATTEMPT_KEY", "PARAMS_KEYS", "RECENTRE_PARAMS_KEY",
 ]

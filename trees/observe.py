@@ -18,6 +18,11 @@ period per tick (RUNNING meanwhile), so that the camera can deliver a new frame.
 ``max_captures`` unusable captures in a row it fails with a reason that names the last fault. The
 faults an observation met, ``FrameFault`` records, go to ``/observation/frame_faults`` (empty when
 the first capture was good), so that the trace keeps the ones a later capture recovered from.
+
+A usable capture whose mask runs into the image border (``view_cut_min_px`` mask pixels or more
+on a border row or column) shows only part of the cloth: the observation succeeds, and its
+``perception.grasping.recentre.ViewCut`` goes to ``/observation/view_cut`` (None when the cloth lies
+inside the view) for the tree to bring the cloth back (``trees.recentre``).
 """
 from __future__ import annotations
 
@@ -32,12 +37,14 @@ from py_trees.common import Access, Status
 
 from kinematics.camera import RGBDFrame
 from kinematics.errors import ConfigError, FabricFoldError, PerceptionError
+from perception.grasping.recentre import view_cut
 from perception.keypoints.base import KeypointDetector
 from trees.config import check_fabric
 from trees.keys import (FAILURE_REASON_KEY, OBS_COUNT_KEY, OBS_COVERAGE_KEY, OBS_FRAME_KEY, OBS_KEYPOINTS_KEY,
-                        OBS_MASK_KEY)
+                        OBS_MASK_KEY, OBS_VIEW_CUT_KEY)
 
 OBS_FRAME_FAULTS_KEY = "/observation/frame_faults"  # tuple[FrameFault, ...] the latest observation met
+# OBS_VIEW_CUT_KEY ("/observation/view_cut", spelled in trees.keys): the latest observation's ViewCut or None
 
 
 class Masker(Protocol):
@@ -73,6 +80,10 @@ class ObserveConfig:
     # noise makes two live frames differ; there identical pixels mean a frozen image, and this is
     # worth turning on.
     stale_if_identical_pixels: bool = False
+    # A mask with this many pixels or more on one image border row or column is cut by the view;
+    # fewer are an anti-aliased edge or a thread of the hem. ~1.6 cm of cloth edge on the dry-run's
+    # overhead camera (1.2 m up, 615 px focal length). None: the cut is not looked for.
+    view_cut_min_px: int | None = 8
 
     def __post_init__(self):
         if not (isinstance(self.max_captures, int) and self.max_captures >= 1):
@@ -83,6 +94,9 @@ class ObserveConfig:
         if not 0.0 <= self.max_invalid_depth_fraction < 1.0:
             raise ConfigError(f"ObserveConfig.max_invalid_depth_fraction must be in [0, 1), "
                               f"got {self.max_invalid_depth_fraction!r}")
+        v = self.view_cut_min_px
+        if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+            raise ConfigError(f"ObserveConfig.view_cut_min_px must be an int >= 1 or None, got {v!r}")
 
 
 class FrameFaultKind(enum.Enum):
@@ -135,7 +149,7 @@ class Observe(py_trees.behaviour.Behaviour):
         self._wait_until_s = 0.0
         self.bb = self.attach_blackboard_client(name=name)
         for key in (OBS_FRAME_KEY, OBS_MASK_KEY, OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_COUNT_KEY,
-                    FAILURE_REASON_KEY, OBS_FRAME_FAULTS_KEY):
+                    FAILURE_REASON_KEY, OBS_FRAME_FAULTS_KEY, OBS_VIEW_CUT_KEY):
             self.bb.register_key(key, access=Access.WRITE)
 
     def setup(self, **kwargs) -> None:
@@ -185,9 +199,12 @@ class Observe(py_trees.behaviour.Behaviour):
                 return self._reject(FrameFault(fault[0], len(self.faults) + 1, clock, float(frame.time_s), fault[1]))
             coverage = float(self.coverage_model.coverage(mask))
             keypoints = self.detector.detect(frame, mask, self.fabric)
+            min_px = self.config.view_cut_min_px
+            cut = None if min_px is None else view_cut(mask, min_px)
         except FabricFoldError as e:
             return self._failed(f"{self.name}: {e}")
         self.bb.set(OBS_FRAME_FAULTS_KEY, self.faults)
+        self.bb.set(OBS_VIEW_CUT_KEY, cut)
         self.bb.set(OBS_FRAME_KEY, frame)
         self.bb.set(OBS_MASK_KEY, mask)
         self.bb.set(OBS_COVERAGE_KEY, coverage)
@@ -199,6 +216,8 @@ class Observe(py_trees.behaviour.Behaviour):
         self.feedback_message = f"coverage {coverage:.3f}, keypoints {', '.join(keypoints.detected) or 'none'}"
         if self.faults:
             self.feedback_message += f" (capture {len(self.faults) + 1}, after {self.faults[-1].reason})"
+        if cut is not None:
+            self.feedback_message += f"; cloth out of view: {cut.reason}"
         return Status.SUCCESS
 
     def terminate(self, new_status: Status) -> None:

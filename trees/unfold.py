@@ -2,6 +2,8 @@
 
     unfold                                  Sequence
       observe (initial)
+      cloth in view (initial)               trees.recentre: carry a cloth the image border cuts back
+                                            into view (with UnfoldConfig.recentre set)
       unfold until ready                    Selector, reactive: the gate is re-checked every tick
         unfolded? (coverage > S2, keypoints)
         unfold actions                      Repeat forever; fails when one action fails
@@ -15,6 +17,10 @@
                                             was the choice's last candidate)
               unfold attempt                clear, use next candidate, run the chosen skill
             observe (after action)
+            cloth in view (after action)    the same
+
+While the latest observation is cut by the image border the gate stays shut: its coverage and
+keypoints are only the visible part's, and an open gate would halt the carry bringing it back.
 """
 from __future__ import annotations
 
@@ -29,6 +35,7 @@ from trees.grasps import ChooseGrasps, FallbackCandidateLeft, IsPrimitive, UseCa
 from trees.keys import PARAMS_KEYS
 from trees.observe import Observe
 from trees.policy import ChoosePrimitive
+from trees.recentre import build_keep_in_view
 from perception.grasping.base import PRIMITIVES
 
 Seq = py_trees.composites.Sequence
@@ -47,6 +54,16 @@ def build_unfold(fabric: str, leaves: SkillLeaves, perception: PerceptionKit, co
                  rng: np.random.Generator) -> py_trees.behaviour.Behaviour:
     def observe(name):
         return Observe(name=name, fabric=fabric, masker=perception.masker, detector=perception.detector)
+
+    def observe_in_view(label):
+        """Observe; then, with the recentre on, bring a cloth the view cuts back into it."""
+        name = f"observe ({label})"
+        if config.recentre is None:
+            return observe(name)
+        return Seq(name=f"{name} in view", memory=True, children=[
+            observe(name),
+            build_keep_in_view(label, leaves, observe, config.recentre, config.max_actions, config.max_failures_in_row,
+                               validity_config=config.validity, params_config=config.candidate_params)])
 
     attempt = Seq(name="unfold attempt", memory=True, children=[
         ClearAttempt(name="clear attempt"),
@@ -68,10 +85,11 @@ def build_unfold(fabric: str, leaves: SkillLeaves, perception: PerceptionKit, co
                              repeat_guard=config.repeat_guard, restore_config=config.restore,
                              folded_edge=config.folded_edge)])]),
         RecordAttempt(name="record unfold attempt", child=attempt, swallow_failure=True, candidate_fallback=True),
-        observe("observe (after action)")])
+        observe_in_view("after action")])
     return Seq(name="unfold", memory=True, children=[
-        observe("observe (initial)"),
+        observe_in_view("initial"),
         Sel(name="unfold until ready", memory=False, children=[
             Unfolded(name=f"unfolded? (coverage > {config.policy.s2}, keypoints)", s2=config.policy.s2,
-                     needed=config.keypoints_needed(fabric), flat=config.flat_gate),
+                     needed=config.keypoints_needed(fabric), flat=config.flat_gate,
+                     in_view_required=config.recentre is not None),
             py_trees.decorators.Repeat(name="unfold actions", child=action, num_success=-1)])])

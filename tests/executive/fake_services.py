@@ -39,6 +39,7 @@ from skills.backend import ARMS, GraspReport  # noqa: E402
 from skills.base import SkillLeaf  # noqa: E402
 from skills.phases import CheckHolding, CloseGrippers, Move, OpenGrippers  # noqa: E402
 from trees.deps import SkillLeaves  # noqa: E402
+from trees.keys import RECENTRE_PARAMS_KEY  # noqa: E402
 
 _KINEMATICS = {}
 
@@ -118,7 +119,8 @@ class MovingBackend(FakeBackend):
 
 class MovingSkill(SkillLeaf):
     """Grasp with both arms, lift, check the grasp, swing, check again, release, go back; on
-    success the world's coverage changes by the skill's gain (the FakeWorld's)."""
+    success the world's coverage changes by the skill's gain (the FakeWorld's), and the recentre's
+    pick & place carries the cloth box (FakeWorld.carry)."""
 
     params_type = object
     world: FakeWorld = None  # set per subclass
@@ -129,6 +131,7 @@ class MovingSkill(SkillLeaf):
         super().initialise()
 
     def plan(self, inputs):
+        self._params = inputs.params
         q0 = inputs.q_start_rad
         up = q0.copy()
         up[[1, 8]] += self.lift_rad
@@ -142,6 +145,8 @@ class MovingSkill(SkillLeaf):
     def _finish(self, success: bool):
         if success:
             self.world.coverage = max(0.0, self.world.coverage + self.world.gain.get(self.skill_name, 0.0))
+            if self.params_key == RECENTRE_PARAMS_KEY:
+                self.world.carry(self._params)
         return super()._finish(success)
 
 

@@ -15,7 +15,7 @@ from executive.loop import watchdog_defaults
 from executive.run import main
 from skills.backend import ARMS, RobotBackend
 from skills.errors import FailureCategory
-from trees.keys import ACTION_LOG_KEY
+from trees.keys import ACTION_LOG_KEY, OBS_VIEW_CUT_KEY
 from trees.observe import OBS_FRAME_FAULTS_KEY
 
 
@@ -187,3 +187,91 @@ def test_faults_pass_through_when_none_is_due():
     assert second is not first and b.log == []
     assert b.capture() is second and len(b.log) == 1  # capture 3 repeats capture 2
     assert np.array_equal(b.joint_positions_rad(), inner.q)
+
+
+# ---- off_view: the cloth partly out of the overhead camera's view (issue 23's (e)) ----------------
+def test_off_view_slides_the_cloth_before_its_capture():
+    world = FakeWorld()
+    inner = MovingBackend(world)
+    b = FaultyBackend(inner, FaultSchedule((Fault(FaultType.OFF_VIEW, 2, shift_m=(0.0, 0.3)),)))
+    first = frame_checking_masker().mask(b.capture())
+    assert b.log == [] and not first[0].any()
+    second = frame_checking_masker().mask(b.capture())
+    assert [i.fault.kind for i in b.log] == [FaultType.OFF_VIEW]
+    assert "cloth moved (+0.00, +0.30) m" in b.log[0].detail
+    # world +y is image up: 0.3 m at the fake camera's 50 px/m is 15 rows, 5 of them past the top
+    rows = np.nonzero(second.any(axis=1))[0]
+    assert rows[0] == 0 and rows[-1] == np.nonzero(first.any(axis=1))[0][-1] - 15
+    assert b.capture() is not None and len(b.log) == 1  # once
+
+
+def test_off_view_waits_for_the_grippers_to_be_empty():
+    world = FakeWorld()
+    inner = MovingBackend(world)
+    b = FaultyBackend(inner, FaultSchedule((Fault(FaultType.OFF_VIEW, 1),)))
+    inner.close_gripper("left")
+    b.capture()
+    assert b.log == [] and world.cloth_offset_px == [0.0, 0.0]
+    inner.open_gripper("left")
+    b.capture()
+    assert len(b.log) == 1 and world.cloth_offset_px[1] == pytest.approx(-15.0)
+
+
+def test_off_view_on_a_backend_that_cannot_move_the_cloth_is_not_injectable():
+    class Fixed(MovingBackend):
+        displace_cloth = None  # a real cell: nothing moves the cloth on command
+
+    fault = Fault(FaultType.OFF_VIEW, 1)
+    b = FaultyBackend(Fixed(FakeWorld()), FaultSchedule((fault,)))
+    assert [f for f, _ in b.not_injectable] == [fault]
+    assert "cannot move the cloth" in b.not_injectable[0][1]
+    b.capture()
+    assert b.log == []  # reported, not counted as injected
+
+
+def view_cuts(tmp_path) -> list:
+    return [c for c in traced(tmp_path, OBS_VIEW_CUT_KEY, every=True) if c]
+
+
+@pytest.mark.parametrize("dy", [0.3, -0.5])  # out past the top; farther, past the bottom
+def test_off_view_is_carried_back_into_view_and_the_episode_goes_on(tmp_path, capsys, deadline, dy):
+    # Response: Observe finds the mask cut by the image border, the gate stays shut, and the
+    # recentre's pick & place carries the cloth toward the view centre until it lies in view.
+    rc, summary, backend = episode(tmp_path, Fault(FaultType.OFF_VIEW, 3, shift_m=(0.0, dy)), capsys)
+    assert rc == 0 and summary["status"] == "SUCCESS"
+    cuts = view_cuts(tmp_path)
+    assert cuts and cuts[0]["sides"] == ["top" if dy > 0 else "bottom"]
+    carries = [r for r in summary["action_log"] if r["phase"] == "recentre"]
+    assert carries and all(r["success"] and r["executed"] for r in carries)
+    after = summary["action_log"].index(carries[-1])
+    assert any(r["phase"] == "unfold" for r in summary["action_log"][after + 1:])  # it went on
+    assert all(abs(x) < 8 for x in backend.inner.world.cloth_offset_px)  # back in view
+    assert traced(tmp_path, OBS_VIEW_CUT_KEY) is None
+
+
+def test_off_view_with_nothing_graspable_in_view_ends_cleanly_naming_the_fault(tmp_path, capsys, deadline):
+    # 0.72 m leaves two rows of the box in view: nothing a gripper could close on.
+    rc, summary, _ = episode(tmp_path, Fault(FaultType.OFF_VIEW, 3, shift_m=(0.0, 0.72)), capsys)
+    assert rc == 1 and summary["status"] == "FAILURE"
+    assert summary["failure_reason"].startswith("cloth out of view: cut by the top image border")
+    assert "no graspable cloth in view" in summary["failure_reason"]
+    assert not any(r["phase"] == "recentre" for r in summary["action_log"])
+
+
+@pytest.mark.slow
+def test_off_view_in_the_dry_run_world_is_seen_as_a_cut_mask():
+    # The pybullet world slides its towel; the production masker and view check see it cut.
+    from perception.grasping.recentre import view_cut
+    from perception.mask import FabricMasker
+    from sim.world import PybulletWorld
+
+    with PybulletWorld() as world:
+        world.settle(1.0)
+        before = world.cloth_nodes_m()
+        b = FaultyBackend(world, FaultSchedule((Fault(FaultType.OFF_VIEW, 2, shift_m=(0.0, 0.4)),)))
+        masker = FabricMasker()
+        assert view_cut(masker.mask(b.capture()), 8) is None
+        cut = view_cut(masker.mask(b.capture()), 8)
+        assert len(b.log) == 1 and np.allclose(world.cloth_nodes_m() - before, [0.0, 0.4, 0.0], atol=1e-3)
+        assert cut is not None and cut.sides == ("top",)
+        world.settle(1.0)  # on the table still: nothing fell

@@ -3,6 +3,11 @@
 The fake world holds a coverage and a keypoint set; fake skills change the coverage by a scripted
 amount when they succeed, and succeed or fail from a per-skill script. Nothing here is physics:
 these fakes exist to test the trees' logic (branches, order, recovery) deterministically.
+
+The camera sees the cloth as a grey box. ``FakeBackend.displace_cloth`` moves it across the table
+(and partly out of the image), and only the recentre's pick & place (``trees.recentre``, on its own
+parameter key) carries it back, by its place minus its pick: the other skills' effect is the
+scripted coverage, and the fake grasp candidates are not placed to move a box.
 """
 from __future__ import annotations
 
@@ -18,10 +23,12 @@ from perception.grasping.base import GraspAction
 from perception.keypoints.base import KEYPOINT_NAMES, Keypoint, KeypointSet
 from skills.backend import GraspReport
 from skills.errors import FailureCategory
-from skills.params import SKILL_RESULT_KEY, SkillResult
+from skills.params import SKILL_RESULT_KEY, PickPlaceParams, SkillResult
 from trees.deps import PerceptionKit, SkillLeaves
+from trees.keys import RECENTRE_PARAMS_KEY
 
 W, H = 64, 48
+CLOTH_BOX_PX = (10, 10, 54, 40)  # (u0, v0, u1, v1) of the grey box the camera sees, before any move
 
 
 def overhead_camera(height_m: float = 1.0, f_px: float = 50.0) -> PinholeCamera:
@@ -64,6 +71,13 @@ class FakeWorld:
     calls: list = field(default_factory=list)  # (leaf name, skill, params) in execution order
     terminated: list = field(default_factory=list)  # leaf names terminated with INVALID mid-run
     captures: int = 0
+    cloth_offset_px: list = field(default_factory=lambda: [0.0, 0.0])  # (du, dv) the box has moved
+
+    def carry(self, params) -> None:
+        """A pick & place carries the cloth box by its place minus its pick (each arm's the same)."""
+        if isinstance(params, PickPlaceParams):
+            self.cloth_offset_px[0] += params.place_px[0] - params.pick_px[0]
+            self.cloth_offset_px[1] += params.place_px[1] - params.pick_px[1]
 
     def script(self, skill: str, *outcomes) -> None:
         self.outcomes.setdefault(skill, deque()).extend(outcomes)
@@ -120,8 +134,16 @@ class FakeBackend:
     def capture(self, camera: str = "overhead") -> RGBDFrame:
         self.world.captures += 1
         rgb = np.zeros((H, W, 3), np.uint8)
-        rgb[10:40, 10:54] = 200
+        du, dv = (int(round(x)) for x in self.world.cloth_offset_px)
+        u0, v0, u1, v1 = CLOTH_BOX_PX
+        rgb[max(v0 + dv, 0):max(v1 + dv, 0), max(u0 + du, 0):max(u1 + du, 0)] = 200  # clipped by the image
         return RGBDFrame(rgb=rgb, depth_m=np.ones((H, W)), camera=self.camera_model, time_s=self.world.time_s)
+
+    def displace_cloth(self, dx_m: float, dy_m: float) -> None:
+        """Slide the cloth across the table by (dx, dy) metres (world frame)."""
+        a, b = self.camera_model.project([[0.0, 0.0, 0.0], [dx_m, dy_m, 0.0]])
+        self.world.cloth_offset_px[0] += float(b[0] - a[0])
+        self.world.cloth_offset_px[1] += float(b[1] - a[1])
 
     def camera(self, name: str = "overhead") -> PinholeCamera:
         return self.camera_model
@@ -208,6 +230,8 @@ class FakeSkill(py_trees.behaviour.Behaviour):
         ok = outcome is True
         if ok:
             self.world.coverage = max(0.0, self.world.coverage + self.world.gain.get(self.skill, 0.0))
+            if self.params_key == RECENTRE_PARAMS_KEY:
+                self.world.carry(self.bb.get(self.params_key))
         reason = "" if ok else str(outcome)
         # a scripted reason reads like a real skill's: its category's words first
         category = FailureCategory.NONE if ok else next(
