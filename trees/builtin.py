@@ -38,7 +38,7 @@ def _fold_tree(name: str, fabric: str, steps, config: TreeConfig, leaves: SkillL
     return py_trees.composites.Sequence(name=name, memory=True, children=[
         InitEpisode(name="init episode"),
         build_unfold(fabric, leaves, perception, config.unfold, rng),
-        build_fold_sequence(fabric, steps, leaves, perception, config.unfold, config.recall),
+        build_fold_sequence(fabric, steps, leaves, perception, config.unfold, config.recall, config.fold_pick),
         MarkFolded(name="mark folded")])
 
 

@@ -342,12 +342,32 @@ class KeypointRecallConfig:
 
 
 @dataclass(frozen=True)
+class FoldPickConfig:
+    """Fold steps' picks moved onto the cloth (``trees.fold_plans.picks_onto_cloth``): on a step's
+    first try at least ``insets_px[0]`` inside the outline, on its k-th retry ``insets_px[k]`` (the
+    last one for later retries). A towel corner picked 2 px off its thin tip closed on no cloth on
+    all three tries of the same plan (docs/results/census-towel-crumpled)."""
+
+    insets_px: tuple[float, ...] = (2.0, 6.0, 10.0)
+    radius_px: float = 25.0  # a pick farther than this from deep enough cloth is left alone
+
+    def __post_init__(self):
+        if not self.insets_px or not all(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0
+                                         for v in self.insets_px):
+            raise ConfigError(f"FoldPickConfig.insets_px must be non-negative numbers, got {self.insets_px!r}")
+        if not (isinstance(self.radius_px, (int, float)) and math.isfinite(self.radius_px) and self.radius_px > 0):
+            raise ConfigError(f"FoldPickConfig.radius_px must be positive, got {self.radius_px!r}")
+
+
+@dataclass(frozen=True)
 class TreeConfig:
     seed: int = 0  # seeds the Eq. 3 draw (numpy Generator)
     unfold: UnfoldConfig = field(default_factory=UnfoldConfig)
     tshirt_fold: TshirtFoldConfig = field(default_factory=TshirtFoldConfig)
     towel_fold: TowelFoldConfig = field(default_factory=TowelFoldConfig)
     recall: KeypointRecallConfig = field(default_factory=KeypointRecallConfig)
+    # None: fold steps pick exactly where their plan says
+    fold_pick: FoldPickConfig | None = field(default_factory=FoldPickConfig)
 
     def __post_init__(self):
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:

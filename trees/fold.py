@@ -21,10 +21,10 @@ from py_trees.common import Access, Status
 
 from kinematics.errors import FabricFoldError
 from skills.params import FoldParams, PickPlaceParams
-from trees.config import KeypointRecallConfig, UnfoldConfig
+from trees.config import FoldPickConfig, KeypointRecallConfig, UnfoldConfig
 from trees.deps import PerceptionKit, SkillLeaves
 from trees.episode import AttemptSpec, BudgetGuard, ClearAttempt, RecordAttempt
-from trees.fold_plans import FoldStep
+from trees.fold_plans import FoldStep, picks_onto_cloth
 from trees.recall import RecallKeypoints
 from trees.keys import ACTION_LOG_KEY, ATTEMPT_KEY, FAILURE_REASON_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY, PARAMS_KEYS
 from trees.observe import Observe
@@ -37,9 +37,10 @@ Seq = py_trees.composites.Sequence
 class PlanFoldStep(py_trees.behaviour.Behaviour):
     """Plans one fold step from the latest keypoints; FAILURE with the reason when they are missing."""
 
-    def __init__(self, name: str, step: FoldStep):
+    def __init__(self, name: str, step: FoldStep, pick: FoldPickConfig | None = FoldPickConfig()):
         super().__init__(name=name)
         self.step = step
+        self.pick = pick
         self.label = f"fold step: {step.label}"
         self.bb = self.attach_blackboard_client(name=name)
         self.bb.register_key(OBS_KEYPOINTS_KEY, access=Access.READ)
@@ -65,6 +66,9 @@ class PlanFoldStep(py_trees.behaviour.Behaviour):
             self.feedback_message = str(e)
             return Status.FAILURE
         tries = self._failed_tries()
+        if self.pick is not None:
+            inset = self.pick.insets_px[min(tries, len(self.pick.insets_px) - 1)]
+            params = picks_onto_cloth(params, self.bb.get(OBS_MASK_KEY), inset, self.pick.radius_px)
         one_arm = isinstance(params, PickPlaceParams) or (isinstance(params, FoldParams) and len(params.picks_px) == 1)
         if one_arm and tries:
             # The first try lets the skill pick the arm; retries force each arm in turn, since a
@@ -77,14 +81,14 @@ class PlanFoldStep(py_trees.behaviour.Behaviour):
 
 
 def build_fold_sequence(fabric: str, steps: tuple[FoldStep, ...], leaves: SkillLeaves, perception: PerceptionKit,
-                        config: UnfoldConfig, recall: KeypointRecallConfig = KeypointRecallConfig()
-                        ) -> py_trees.behaviour.Behaviour:
+                        config: UnfoldConfig, recall: KeypointRecallConfig = KeypointRecallConfig(),
+                        pick: FoldPickConfig | None = FoldPickConfig()) -> py_trees.behaviour.Behaviour:
     children = []
     for step in steps:
         label = step.label
         run = Seq(name=f"plan and run {label}", memory=True, children=[
             ClearAttempt(name=f"clear attempt ({label})"),
-            PlanFoldStep(name=f"plan {label}", step=step),
+            PlanFoldStep(name=f"plan {label}", step=step, pick=pick),
             leaves.for_primitive(step.skill)(f"{step.skill} ({label})", PARAMS_KEYS[step.skill])])
         attempt = Seq(name=f"try {label}", memory=True, children=[
             # Only the budget here: the Retry above counts this step's failures in a row.

@@ -5,9 +5,10 @@ table plane and the peer heuristics' interpolations can be done on pixels direct
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
+import cv2
 import numpy as np
 
 from kinematics.errors import PerceptionError
@@ -108,6 +109,50 @@ def towel_outline_corners(mask: np.ndarray) -> KeypointSet:
     if len(found.detected) == 4:
         return found
     return outline_corners(np.asarray(mask, dtype=bool), min_rectangularity=0.0) or found
+
+
+def _onto_cloth(inside_px: np.ndarray, p: tuple[float, float], radius_px: float) -> tuple[float, float] | None:
+    """The pixel nearest ``p`` among ``inside_px`` (N, 2 as u, v) within ``radius_px``; ``p``
+    itself when it is one of them; None when none lies that close."""
+    if not len(inside_px):
+        return None
+    d = np.linalg.norm(inside_px - np.asarray(p, float), axis=1)
+    i = int(np.argmin(d))
+    if d[i] > radius_px:
+        return None
+    return p if d[i] < 0.5 else (float(inside_px[i, 0]), float(inside_px[i, 1]))
+
+
+def picks_onto_cloth(params, mask: np.ndarray, inset_px: float, radius_px: float):
+    """``params`` (FoldParams or PickPlaceParams) with every pick at least ``inset_px`` inside the
+    cloth: a pick nearer the outline (or off it) moves to the nearest pixel that deep, within
+    ``radius_px``, and its place moves by the same vector, so the carried layer lands as planned.
+    A corner keypoint sits on the outline and a thin corner tip can leave it just off the mask,
+    where the fingers close on nothing; retried unchanged the step fails the same way each time.
+    A pick with no such pixel nearby is left where it is (the skill reports the miss)."""
+    m = np.asarray(mask, dtype=np.uint8)
+    depth = cv2.distanceTransform(np.pad(m, 1), cv2.DIST_L2, 5)[1:-1, 1:-1]
+    vs, us = np.nonzero(depth >= max(float(inset_px), 1.0))
+    inside = np.column_stack([us, vs]).astype(float)
+
+    def move(pick, place):
+        new = _onto_cloth(inside, pick, radius_px)
+        if new is None or new == pick:
+            return pick, place
+        shift = np.subtract(new, pick)
+        return new, (float(place[0] + shift[0]), float(place[1] + shift[1]))
+
+    if isinstance(params, FoldParams):
+        pairs = [move(tuple(a), tuple(b)) for a, b in zip(params.picks_px, params.places_px)]
+        return replace(params, picks_px=tuple(a for a, _ in pairs), places_px=tuple(b for _, b in pairs))
+    if isinstance(params, PickPlaceParams):
+        pick, place = move(tuple(params.pick_px), tuple(params.place_px))
+        out = replace(params, pick_px=pick, place_px=place)
+        if params.pick2_px is not None and params.place2_px is not None:
+            pick2, place2 = move(tuple(params.pick2_px), tuple(params.place2_px))
+            out = replace(out, pick2_px=pick2, place2_px=place2)
+        return out
+    raise TypeError(f"picks_onto_cloth takes FoldParams or PickPlaceParams, got {type(params).__name__}")
 
 
 @dataclass(frozen=True)

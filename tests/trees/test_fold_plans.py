@@ -3,7 +3,8 @@ import pytest
 
 from fakes import flat_towel_uv, flat_tshirt_uv, keypoint_set
 from trees.config import TowelFoldConfig, TshirtFoldConfig
-from trees.fold_plans import FoldPlanError, towel_half, tshirt_shoulders_to_waist, tshirt_sleeve
+from skills.params import FoldParams, PickPlaceParams
+from trees.fold_plans import FoldPlanError, picks_onto_cloth, towel_half, tshirt_shoulders_to_waist, tshirt_sleeve
 
 SHIRT = TshirtFoldConfig()
 
@@ -127,3 +128,25 @@ def test_a_corner_the_outline_fit_leaves_out_comes_from_the_minimum_area_rectang
     assert [tuple(np.round(outline.uv(f"corner{i}"))) for i in range(1, 5)] == [(60, 100), (260, 100), (260, 160),
                                                                                   (60, 160)]
     fp.towel_steps(TowelFoldConfig())[1].plan(three, mask)  # the second fold plans instead of failing
+
+
+def _box_mask():
+    mask = np.zeros((48, 64), bool)
+    mask[10:40, 10:54] = True  # u 10..53, v 10..39
+    return mask
+
+
+def test_picks_off_or_on_the_rim_move_inside_and_carry_their_place_along():
+    p = FoldParams(picks_px=((8.0, 22.0), (30.0, 20.0)), places_px=((20.0, 30.0), (40.0, 30.0)))
+    out = picks_onto_cloth(p, _box_mask(), inset_px=3.0, radius_px=25.0)
+    assert out.picks_px[0] == (12.0, 22.0)  # the nearest pixel 3 px inside the left edge
+    assert out.places_px[0] == (24.0, 30.0)
+    assert out.picks_px[1] == (30.0, 20.0) and out.places_px[1] == (40.0, 30.0)  # deep enough already
+
+
+def test_a_pick_far_from_any_cloth_is_left_for_the_skill_to_report():
+    p = PickPlaceParams(pick_px=(62.0, 2.0), place_px=(50.0, 20.0), pick2_px=(53.0, 39.0), place2_px=(40.0, 30.0))
+    out = picks_onto_cloth(p, _box_mask(), inset_px=2.0, radius_px=5.0)
+    assert out.pick_px == (62.0, 2.0) and out.place_px == (50.0, 20.0)
+    # The second arm's pick on the box's corner pixel moves in on both axes, its place with it.
+    assert out.pick2_px == (52.0, 38.0) and out.place2_px == (39.0, 29.0)

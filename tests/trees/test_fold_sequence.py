@@ -7,15 +7,17 @@ from fakes import (FakeWorld, fake_leaves, fake_perception, flat_towel_uv, flat_
 from kinematics.errors import ConfigError
 from skills.params import FoldParams, PickPlaceParams
 from trees.builtin import fold_towel, fold_tshirt
-from trees.config import TreeConfig, UnfoldConfig
+from trees.config import FoldPickConfig, TreeConfig, UnfoldConfig
 from trees.keys import ACTION_LOG_KEY, FAILURE_REASON_KEY, FOLDED_KEY
 
 BB = py_trees.blackboard.Blackboard
 
 
-def shirt_tree(world, **unfold_kw):
-    return fold_tshirt(config=TreeConfig(unfold=UnfoldConfig(**unfold_kw)), leaves=fake_leaves(world),
-                       perception=fake_perception(world))
+def shirt_tree(world, fold_pick=None, **unfold_kw):
+    # fold_pick off by default: the fake cloth box does not reach the sleeves' keypoints, and these
+    # tests follow the planned picks
+    return fold_tshirt(config=TreeConfig(unfold=UnfoldConfig(**unfold_kw), fold_pick=fold_pick),
+                       leaves=fake_leaves(world), perception=fake_perception(world))
 
 
 def test_tshirt_fold_order_left_sleeve_right_sleeve_shoulders():
@@ -148,3 +150,18 @@ def test_fold_trees_refuse_the_other_fabric():
         fold_tshirt(fabric="towel", leaves=fake_leaves(world), perception=fake_perception(world))
     with pytest.raises(ConfigError, match="unknown fabric"):
         fold_towel(fabric="sock", leaves=fake_leaves(world), perception=fake_perception(world))
+
+
+def test_fold_picks_move_onto_the_cloth_and_deeper_on_each_retry():
+    # The fake cloth is the box u 10..53, v 10..39; the left sleeve's keypoint (8, 22) lies off it.
+    world = FakeWorld(coverage=0.9)
+    world.script("fold", "no cloth grasped: left", "no cloth grasped: left", True)
+    root = shirt_tree(world, fold_pick=FoldPickConfig(insets_px=(2.0, 6.0, 10.0)))
+    run_tree(root, world)
+    assert root.status == Status.SUCCESS
+    picks = [p.picks_px[0] for _, _, p in world.calls[:3]]
+    places = [p.places_px[0] for _, _, p in world.calls[:3]]
+    assert [u for u, _ in picks] == [11.0, 15.0, 19.0]  # 2, 6 and 10 px inside the box's left edge
+    assert all(v == 22.0 for _, v in picks)
+    # The place moves with the pick, so the carried layer lands as planned.
+    assert places[1][0] - places[0][0] == pytest.approx(4.0) and places[2][0] - places[0][0] == pytest.approx(8.0)

@@ -62,7 +62,8 @@ def _run(world, config, lose_after_first=True):
 def test_fold_sequence_goes_on_with_keypoints_the_last_folds_left_alone():
     world = FakeWorld(coverage=0.9)
     uv = flat_tshirt_uv()
-    root = _run(world, TreeConfig(recall=KeypointRecallConfig(moved_radius_px=10)))
+    # fold_pick off: the fake cloth box does not reach the sleeves' keypoints, and this test follows them
+    root = _run(world, TreeConfig(recall=KeypointRecallConfig(moved_radius_px=10), fold_pick=None))
     assert root.status == Status.SUCCESS, BB.get(FAILURE_REASON_KEY)
     assert [s for _, s, _ in world.calls] == ["fold", "fold", "fold"]  # sleeves are one-arm folds
     assert world.calls[1][2].picks_px == (uv["right_sleeve"],)
