@@ -10,6 +10,11 @@ unfolded edge, 0.719 by the folded one; along a long edge 0.852 -> 0.904 and 0.8
 two edges is folded the camera cannot tell (the layers lie at one height, the detector finds
 corners at both ends), so both are offered, the edge the last fling held first (the strip mostly
 forms at the free end).
+
+A strip folded back along part of an edge only (deep at one end, none at the other) leaves the
+outline's minimum-area rectangle at the flat size and cuts a sliver out of it along that edge.
+Then the outline does tell which edge is folded, and only the fling by the edge opposite it is
+offered.
 """
 from __future__ import annotations
 
@@ -40,6 +45,16 @@ class FoldedEdgeConfig:
     # (the short side does)
     short_edges: bool = True
     long_edges: bool = True
+    # Strips along part of an edge: the rectangle within max_other_shortfall_m of the flat size on
+    # both sides, and the cloth missing from it (at least min_partial_area_m2, after an opening
+    # that drops the outline's slivers) lying within partial_band_m of one edge for
+    # min_partial_edge_fraction of its area and of no other edge for more than
+    # max_partial_other_fraction (a corner turned under lies along two edges).
+    partial_strips: bool = True
+    partial_band_m: float = 0.08
+    min_partial_area_m2: float = 0.004
+    min_partial_edge_fraction: float = 0.85
+    max_partial_other_fraction: float = 0.5
     edge_inset_px: float = 6.0  # fling grasps this far inside the outline's corners
     value: float = 10.0  # above every fling candidate of the geometric policy
     # the tree's override (a fling where Eq. 3 said quasi-static) stands down after this many
@@ -65,6 +80,9 @@ class FoldedEdge:
     shortfall_m: float
     other_shortfall_m: float
     edges_px: tuple[np.ndarray, np.ndarray]  # (2, 2, 2): edge, end, uv
+    # which of edges_px holds the strip, where the outline tells (a strip along part of an edge;
+    # shortfall_m is then how deep the missing cloth reaches in from the edge); None: either
+    folded: int | None = None
 
 
 def flat_sides_m(template: FlatTemplate) -> tuple[float, float] | None:
@@ -103,6 +121,9 @@ class FoldedEdgeDetector:
             edge, shortfall, other = "short", long_short, short_short
         elif cfg.long_edges and short_short >= cfg.min_shortfall_m and abs(long_short) <= cfg.max_other_shortfall_m:
             edge, shortfall, other = "long", short_short, long_short
+        elif (cfg.partial_strips and abs(long_short) <= cfg.max_other_shortfall_m
+              and abs(short_short) <= cfg.max_other_shortfall_m):
+            return self._partial(m, rect, outline, (long_m * short_m) / (w * h))
         else:
             return None
         box = cv2.boxPoints(rect).astype(float)  # consecutive corners
@@ -113,6 +134,47 @@ class FoldedEdgeDetector:
         edges = tuple(np.stack([corner[i], corner[(i + 1) % 4]]) for i in (first, first + 2))
         return FoldedEdge(edge, float(shortfall), float(other), edges)
 
+    def _partial(self, m: np.ndarray, rect, outline: np.ndarray, m2_per_px: float) -> FoldedEdge | None:
+        """A strip folded back along part of one edge of a rectangle at the flat size: the cloth
+        missing from the rectangle lies along that edge alone."""
+        cfg = self.config
+        box = cv2.boxPoints(rect).astype(float)
+        inside = np.zeros(m.shape, np.uint8)
+        cv2.fillPoly(inside, [np.round(box).astype(np.int32)], 1)
+        missing = (inside.astype(bool) & ~m).astype(np.uint8)
+        missing = cv2.morphologyEx(missing, cv2.MORPH_OPEN, np.ones((5, 5), np.uint8))
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(missing, connectivity=8)
+        if n < 2:
+            return None
+        biggest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        if stats[biggest, cv2.CC_STAT_AREA] * m2_per_px < cfg.min_partial_area_m2:
+            return None
+        vs, us = np.nonzero(labels == biggest)
+        pts = np.column_stack([us, vs]).astype(float)
+        band_px = cfg.partial_band_m / np.sqrt(m2_per_px)
+        dist = []
+        for i in range(4):
+            a, b = box[i], box[(i + 1) % 4]
+            d = (b - a) / np.linalg.norm(b - a)
+            rel = pts - a
+            dist.append(np.abs(rel[:, 0] * d[1] - rel[:, 1] * d[0]))  # distance to the edge's line
+        near = [float(np.mean(di <= band_px)) for di in dist]
+        best = int(np.argmax(near))
+        if near[best] < cfg.min_partial_edge_fraction or any(
+                f > cfg.max_partial_other_fraction for i, f in enumerate(near) if i != best):
+            return None
+        lengths = [np.linalg.norm(box[(i + 1) % 4] - box[i]) for i in range(4)]
+        kind = "short" if lengths[best] <= lengths[(best + 1) % 4] else "long"
+        if not (cfg.short_edges if kind == "short" else cfg.long_edges):
+            return None
+        outline_pts = outline.reshape(-1, 2).astype(float)
+        corner = np.stack([outline_pts[int(np.argmin(np.linalg.norm(outline_pts - c, axis=1)))] for c in box])
+        opposite = (best + 2) % 4
+        edges = (np.stack([corner[opposite], corner[(opposite + 1) % 4]]),
+                 np.stack([corner[best], corner[(best + 1) % 4]]))
+        depth_m = float(np.percentile(dist[best], 95)) * np.sqrt(m2_per_px)
+        return FoldedEdge(kind, depth_m, 0.0, edges, folded=1)
+
     def fling_candidates(self, frame: RGBDFrame, mask: np.ndarray,
                          last_fling_px: tuple[float, float] | None = None) -> list[GraspAction]:
         """Flings by each of the two edges of a diagnosed towel (none otherwise), the grasps moved
@@ -122,11 +184,16 @@ class FoldedEdgeDetector:
         end (development census 2010-2024: 9 of the 10 flings by one short edge that left a strip at one
         end only)."""
         found = self.diagnose(frame, mask)
-        if found is None:
-            return []
+        return [] if found is None else self.flings(found, last_fling_px)
+
+    def flings(self, found: FoldedEdge, last_fling_px: tuple[float, float] | None = None) -> list[GraspAction]:
+        """``fling_candidates`` for a diagnosis already made."""
         centre = np.mean(np.concatenate(found.edges_px), axis=0)
         edges = list(found.edges_px)
-        if last_fling_px is not None:
+        if found.folded is not None:
+            # the outline tells which edge holds the strip: flung by it, more cloth folds under
+            edges = [found.edges_px[1 - found.folded]]
+        elif last_fling_px is not None:
             edges.sort(key=lambda e: float(np.linalg.norm(e.mean(axis=0) - np.asarray(last_fling_px, float))))
         out = []
         for i, (a, b) in enumerate(edges):

@@ -19,6 +19,18 @@ def test_strip_folding_mirrors_the_edge_columns_about_the_fold_line():
     assert np.allclose(g[..., 0], flat.reshape(3, 5, 3)[..., 0])
 
 
+def test_a_partial_strip_is_deep_at_one_end_of_the_edge_and_none_at_the_other():
+    xs, ys = np.linspace(-0.25, 0.25, 11), np.linspace(-0.2, 0.2, 11)
+    flat = np.array([[x, y, 0.002] for y in ys for x in xs])
+    g = strip_folded_nodes(flat, 11, 2, "first", 0.0, (0.0, 0.0), partial_from="first").reshape(11, 11, 3)
+    # along the short edge (rows): 2 rows deep over the first fifth, half a row less per row after it
+    assert np.allclose(g[:2, 0, 0], xs[4]) and np.allclose(g[:2, 1, 0], xs[3])
+    # row 3 is 1.5 rows deep: the fold line at x = -0.175
+    assert np.allclose(g[3, 0, 0], -0.1) and np.allclose(g[3, 1, 0], -0.15) and np.allclose(g[3, 2:, 0], xs[2:])
+    assert np.allclose(g[6:, :, 0], flat.reshape(11, 11, 3)[6:, :, 0])  # the far end lies as it was
+    assert np.allclose(g[..., 1], flat.reshape(11, 11, 3)[..., 1])
+
+
 @pytest.mark.slow
 def test_the_fling_by_the_unfolded_edge_opens_the_strip():
     t = run_trial(2000, edges=("unfolded",))  # a development seed: a two-row strip, coverage 0.90
@@ -31,7 +43,7 @@ def test_results_md_regenerates_from_results_json(tmp_path, monkeypatch, capsys)
     import benchmarks.folded_edge as fe
 
     fake = fe.FoldedEdgeTrial(2000, 2, 0.9, True, 0.048, 0.95, 0.65)
-    monkeypatch.setattr(fe, "run_trial", lambda seed, along="short": fake)
+    monkeypatch.setattr(fe, "run_trial", lambda seed, along="short", partial=False: fake)
     assert main(["--seeds", "1", "--out", str(tmp_path)]) == 0
     written = (tmp_path / "results.md").read_bytes()
     assert b"| 2000 | 2 | 0.900 | yes | 0.950 | 0.650 |" in written

@@ -116,3 +116,40 @@ def test_off_for_other_fabrics_and_when_disabled():
 def test_bad_config_is_refused(kw):
     with pytest.raises(ConfigError):
         FoldedEdgeConfig(**kw)
+
+
+def _partial_long_edge_strip(depth_m=0.05, reach_m=0.3, angle=0.0):
+    """The towel's outline with a strip folded back along the left part of its lower long edge:
+    ``depth_m`` deep at the left short edge, tapering to nothing ``reach_m`` along the edge."""
+    outline = np.array([[-W, H], [W, H], [W, -H], [-W + reach_m, -H], [-W, -H + depth_m]])
+    return [GarmentOutline("towel", outline).placed(angle)]
+
+
+@pytest.mark.parametrize("angle", [0.0, 0.4])
+def test_a_strip_along_part_of_an_edge_is_flung_by_the_opposite_edge_only(angle):
+    cam = overhead_camera()
+    frame, mask = _frame_mask(cam, _partial_long_edge_strip(angle=angle))
+    det = FoldedEdgeDetector(_template(cam))
+    found = det.diagnose(frame, mask)
+    assert found is not None and found.edge == "long" and found.folded == 1
+    assert 0.03 < found.shortfall_m < 0.06  # the wedge's depth at its deep end
+    lower = cam.project([[np.sin(angle) * H, -np.cos(angle) * H, 0.0]])[0]  # the folded edge's midpoint
+    assert np.linalg.norm(found.edges_px[1].mean(axis=0) - lower) < 15
+    acts = det.fling_candidates(frame, mask)
+    assert len(acts) == 1
+    upper = cam.project([[-np.sin(angle) * H, np.cos(angle) * H, 0.0]])[0]
+    assert np.linalg.norm(np.array(acts[0].center_px) - upper) < 15  # held by the unfolded long edge
+
+
+def test_a_corner_turned_under_is_not_a_partial_strip():
+    cam = overhead_camera()
+    outline = np.array([[-W, H], [W, H], [W, -H], [-W + 0.14, -H], [-W, -H + 0.14]])
+    frame, mask = _frame_mask(cam, [GarmentOutline("towel", outline)])
+    assert FoldedEdgeDetector(_template(cam)).diagnose(frame, mask) is None
+
+
+def test_partial_strips_can_be_switched_off():
+    cam = overhead_camera()
+    frame, mask = _frame_mask(cam, _partial_long_edge_strip())
+    det = FoldedEdgeDetector(_template(cam), FoldedEdgeConfig(partial_strips=False))
+    assert det.diagnose(frame, mask) is None
