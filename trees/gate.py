@@ -16,7 +16,8 @@ from perception.grasping.geometric import MaskGeometry
 from perception.grasping.towel_corners import complete_from_outline, drop_interior_corners
 from perception.keypoints.base import KEYPOINT_NAMES, KeypointSet
 from perception.keypoints.ordering import missing_towel_corner
-from trees.keys import OBS_COVERAGE_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY, OBS_VIEW_CUT_KEY
+from perception.grasping.folded_edge import FoldedEdgeConfig, FoldedEdgeDetector
+from trees.keys import OBS_COUNT_KEY, OBS_COVERAGE_KEY, OBS_FRAME_KEY, OBS_KEYPOINTS_KEY, OBS_MASK_KEY, OBS_VIEW_CUT_KEY
 
 
 @dataclass(frozen=True)
@@ -99,16 +100,27 @@ class Unfolded(py_trees.behaviour.Behaviour):
     """``in_view_required``: shut while the latest observation's mask is cut by the image border
     (``/observation/view_cut``). The coverage and keypoints of a cloth partly out of view are not
     the cloth's, and the gate is re-checked every tick, so an open gate would halt the recentre
-    that is bringing the cloth back (``trees.recentre``)."""
+    that is bringing the cloth back (``trees.recentre``).
+
+    ``folded_edge``: a towel past the bar whose outline shows a strip folded back along an edge
+    (``perception.grasping.folded_edge``, with the flat capture from ``setup``) keeps the gate shut
+    for at most ``gate_holds`` observations per episode, so the unfold's folded-edge fling can open
+    it first; folded with the strip, the layers do not match."""
 
     def __init__(self, name: str, s2: float, needed: tuple[str, ...], flat: FlatGateConfig | None = None,
-                 in_view_required: bool = False):
+                 in_view_required: bool = False, folded_edge: FoldedEdgeConfig | None = None):
         super().__init__(name=name)
         self.s2 = s2
         self.needed = tuple(needed)
         self.flat = flat or FlatGateConfig()
         self.in_view_required = in_view_required
+        self.folded_edge_config = folded_edge
+        self.folded_edge: FoldedEdgeDetector | None = None
+        self._held: set[int] = set()  # the observations the gate was held shut on for a strip
+        self._strip_verdict: tuple[int, bool] | None = None  # (observation, strip seen) of the last check
         self.bb = self.attach_blackboard_client(name=name)
+        self.bb.register_key(OBS_FRAME_KEY, access=Access.READ)
+        self.bb.register_key(OBS_COUNT_KEY, access=Access.READ)
         self.bb.register_key(OBS_COVERAGE_KEY, access=Access.READ)
         self.bb.register_key(OBS_KEYPOINTS_KEY, access=Access.READ)
         self.bb.register_key(OBS_MASK_KEY, access=Access.READ)
@@ -142,7 +154,34 @@ class Unfolded(py_trees.behaviour.Behaviour):
             f", missing {', '.join(missing)}" if missing else "") + (
             f" ({inferred} reached by the cloth)" if inferred in missing else "") + (
             f", {', '.join(outlined)} from the outline" if outlined else "")
-        return Status.SUCCESS if is_unfolded(coverage, detected, self.s2, self.needed, bar) else Status.FAILURE
+        if not is_unfolded(coverage, detected, self.s2, self.needed, bar):
+            return Status.FAILURE
+        if self._strip_holds():
+            self.feedback_message += ", shut: an edge lies folded back"
+            return Status.FAILURE
+        return Status.SUCCESS
+
+    def setup(self, **kwargs) -> None:
+        template = kwargs.get("flat_template")
+        cfg = self.folded_edge_config
+        if cfg is not None and cfg.gate_holds > 0 and template is not None:
+            self.folded_edge = FoldedEdgeDetector(template, cfg)
+        self._held, self._strip_verdict = set(), None
+
+    def _strip_holds(self) -> bool:
+        """Whether a strip folded back keeps the gate shut on this observation (diagnosed once per
+        observation: the gate is ticked every tick)."""
+        if self.folded_edge is None or not all(self.bb.exists(k) for k in (OBS_FRAME_KEY, OBS_MASK_KEY, OBS_COUNT_KEY)):
+            return False
+        count = self.bb.get(OBS_COUNT_KEY)
+        if self._strip_verdict is not None and self._strip_verdict[0] == count:
+            return self._strip_verdict[1]
+        hold = (len(self._held) < self.folded_edge.config.gate_holds
+                and self.folded_edge.diagnose(self.bb.get(OBS_FRAME_KEY), self.bb.get(OBS_MASK_KEY)) is not None)
+        if hold:
+            self._held.add(count)
+        self._strip_verdict = (count, hold)
+        return hold
 
     def _inferred(self, keypoints, coverage: float, bar: float | None) -> str | None:
         if not (self.flat.infer_towel_corner and bar is not None and coverage >= bar and coverage > self.s2

@@ -91,5 +91,7 @@ def build_unfold(fabric: str, leaves: SkillLeaves, perception: PerceptionKit, co
         Sel(name="unfold until ready", memory=False, children=[
             Unfolded(name=f"unfolded? (coverage > {config.policy.s2}, keypoints)", s2=config.policy.s2,
                      needed=config.keypoints_needed(fabric), flat=config.flat_gate,
-                     in_view_required=config.recentre is not None),
+                     in_view_required=config.recentre is not None,
+                     # only the multi policy flings a strip open; the baselines keep the plain gate
+                     folded_edge=config.folded_edge if config.policy.mode == "multi" else None),
             py_trees.decorators.Repeat(name="unfold actions", child=action, num_success=-1)])])

@@ -60,11 +60,18 @@ class FoldedEdgeConfig:
     # the tree's override (a fling where Eq. 3 said quasi-static) stands down after this many
     # flings in a row, so a strip neither edge's fling opens does not take the whole budget
     max_flings_in_row: int = 2
+    # The unfold gate stays shut on a diagnosed strip for this many observations per episode even
+    # above its bar (trees.gate.Unfolded), so that the fling opens the strip before the fold: folded
+    # from a strip along part of a long edge at 0.93-0.96 the towel was judged a miss 4 of 4 times,
+    # area 1.16-1.26 x the ideal (docs/results/folded-edge-fling). 0: the gate ignores strips.
+    gate_holds: int = 2
     table_z_m: float = 0.0
 
     def __post_init__(self):
         if not 0 < self.min_rectangularity <= 1:
             raise ConfigError(f"min_rectangularity must be in (0, 1], got {self.min_rectangularity}")
+        if not isinstance(self.gate_holds, int) or isinstance(self.gate_holds, bool) or self.gate_holds < 0:
+            raise ConfigError(f"gate_holds must be a non-negative integer, got {self.gate_holds!r}")
         if not isinstance(self.max_flings_in_row, int) or self.max_flings_in_row < 1:
             raise ConfigError(f"max_flings_in_row must be a positive integer, got {self.max_flings_in_row!r}")
         if not (self.min_shortfall_m > 0 and self.max_other_shortfall_m >= 0 and self.edge_inset_px >= 0):
