@@ -171,8 +171,8 @@ def render(data: dict) -> str:
              "|---|---|---|---|---|---|" + ("---|" if named else "")]
     for t in data["trials"]:
         lines.append(f"| {t['seed']} | {t['strip_rows']} | {t['coverage_before']:.3f} | "
-                     f"{'yes' if t['diagnosed'] else 'no'} | {fmt(t['after_unfolded_edge'])} | "
-                     f"{fmt(t['after_folded_edge'])} |" + (f" {t.get('edge_named') or '-'} |" if named else ""))
+                     f"{'yes' if t['diagnosed'] else 'no'} | {fmt(t['after_unfolded_edge']) if t['diagnosed'] else '-'} | "
+                     f"{fmt(t['after_folded_edge']) if t['diagnosed'] else '-'} |" + (f" {t.get('edge_named') or '-'} |" if named else ""))
     lines.append(f"| mean | | {summary['mean_coverage_before']:.3f} | {summary['diagnosed']}/{summary['trials']} | "
                  f"{fmt(summary['mean_after_unfolded_edge'])} | {fmt(summary['mean_after_folded_edge'])} |"
                  + (" |" if named else ""))
