@@ -1,6 +1,7 @@
 """A towel with a strip folded back along one edge, flung by the unfolded and by the folded edge.
 
     python -m benchmarks.folded_edge --edge short --seeds 8 --first-seed 2000 [--partial] --out DIR
+    python -m benchmarks.folded_edge --edge long --partial --seeds 4 --states-only DIR
 
 Per seed the flat towel gets a strip of two or three mesh rows (5 or 7.5 cm) folded back along
 one of its short (``--edge short``) or long edges (with ``--partial`` along part of it only, deep
@@ -148,6 +149,26 @@ def run_trial(seed: int, config: FoldedEdgeConfig | None = None,
         rig.close()
 
 
+def save_strip_state(seed: int, path: Path, along: str = "short", partial: bool = False) -> float:
+    """The seed's strip state (as ``run_trial`` draws it) settled on the table and saved for
+    ``python -m executive.run --init-file``; returns its mesh coverage."""
+    rng = np.random.default_rng(seed)
+    rows_back, side = int(rng.integers(2, 4)), str(rng.choice(["first", "last"]))
+    partial_from = str(rng.choice(["first", "last"])) if partial else None
+    yaw = (np.pi / 2 if along == "short" else 0.0) + float(rng.uniform(-0.3, 0.3))
+    shift = rng.uniform(-0.03, 0.03, 2)
+    rig = make_rig("towel")
+    try:
+        w = rig.world
+        flat = w.flat_nodes_m()
+        w.set_cloth_state(strip_folded_nodes(flat, _grid_cols(flat), rows_back, side, yaw, shift, along, partial_from))
+        w.settle(0.5)
+        np.savez(path, nodes_m=w.cloth_nodes_m(), flat_nodes_m=flat)
+        return w.mesh_coverage()
+    finally:
+        rig.close()
+
+
 def _mean(values) -> float | None:
     v = [x for x in values if x is not None]
     return float(np.mean(v)) if v else None
@@ -194,11 +215,20 @@ def main(argv=None) -> int:
                     "end, tapering to nothing)")
     ap.add_argument("--out", type=Path, default=None, help="write results.json (with the provenance block) and "
                     "results.md here")
+    ap.add_argument("--states-only", type=Path, default=None, metavar="DIR",
+                    help="fling nothing: save each seed's strip state as DIR/<edge>[-partial]-<seed>.npz, for "
+                    "python -m executive.run --init-file")
     args = ap.parse_args(argv)
     if args.seeds < 1:
         print(f"benchmarks.folded_edge: --seeds must be >= 1, got {args.seeds}", file=sys.stderr)
         return EXIT_USAGE
     seeds = range(args.first_seed, args.first_seed + args.seeds)
+    if args.states_only is not None:
+        args.states_only.mkdir(parents=True, exist_ok=True)
+        for s in seeds:
+            path = args.states_only / f"{args.edge}{'-partial' if args.partial else ''}-{s}.npz"
+            print(f"{path}: coverage {save_strip_state(s, path, args.edge, args.partial):.3f}", flush=True)
+        return 0
     trials = []
     for s in seeds:
         t = run_trial(s, along=args.edge, partial=args.partial)

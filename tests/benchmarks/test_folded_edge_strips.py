@@ -55,3 +55,15 @@ def test_results_md_regenerates_from_results_json(tmp_path, monkeypatch, capsys)
 def test_bad_seed_count_is_one_line_and_the_usage_code(capsys):
     assert main(["--seeds", "0"]) == 2
     assert "--seeds must be >= 1" in capsys.readouterr().err
+
+
+def test_states_only_saves_one_init_file_per_seed_and_flings_nothing(tmp_path, monkeypatch, capsys):
+    import benchmarks.folded_edge as fe
+
+    saved = []
+    monkeypatch.setattr(fe, "save_strip_state", lambda s, path, along, partial: saved.append((s, path.name)) or 0.93)
+    monkeypatch.setattr(fe, "run_trial", lambda *a, **k: pytest.fail("flung"))
+    assert main(["--seeds", "2", "--first-seed", "2000", "--edge", "long", "--partial",
+                 "--states-only", str(tmp_path)]) == 0
+    assert saved == [(2000, "long-partial-2000.npz"), (2001, "long-partial-2001.npz")]
+    assert "coverage 0.930" in capsys.readouterr().out
