@@ -49,8 +49,11 @@ class FoldedEdgeConfig:
     # both sides, and the cloth missing from it (at least min_partial_area_m2, after an opening
     # that drops the outline's slivers) lying within partial_band_m of one edge for
     # min_partial_edge_fraction of its area and of no other edge for more than
-    # max_partial_other_fraction (a corner turned under lies along two edges).
-    partial_strips: bool = True
+    # max_partial_other_fraction (a corner turned under lies along two edges). Which edges:
+    # "long", "short". Flung by the opposite edge, part of a long edge opened (8 development
+    # states, 0.936 -> 0.966), part of a short one did not (4, 0.945 -> 0.881;
+    # docs/results/folded-edge-fling), so by default only long edges.
+    partial_strips: tuple[str, ...] = ("long",)
     partial_band_m: float = 0.08
     min_partial_area_m2: float = 0.004
     min_partial_edge_fraction: float = 0.85
@@ -60,16 +63,19 @@ class FoldedEdgeConfig:
     # the tree's override (a fling where Eq. 3 said quasi-static) stands down after this many
     # flings in a row, so a strip neither edge's fling opens does not take the whole budget
     max_flings_in_row: int = 2
-    # The unfold gate stays shut on a diagnosed strip for this many observations per episode even
-    # above its bar (trees.gate.Unfolded), so that the fling opens the strip before the fold: folded
-    # from a strip along part of a long edge at 0.93-0.96 the towel was judged a miss 4 of 4 times,
-    # area 1.16-1.26 x the ideal (docs/results/folded-edge-fling). 0: the gate ignores strips.
-    gate_holds: int = 2
+    # The unfold gate may stay shut on a diagnosed strip for this many observations per episode
+    # even above its bar (trees.gate.Unfolded), for the fling to open the strip before the fold.
+    # Off (0): from eight strip states at 0.93-0.97 the towel ended folded 2 times of 8 with the
+    # gate as it is and 2 of 8 with 2 holds, which cost up to two flings each
+    # (docs/results/folded-edge-gate).
+    gate_holds: int = 0
     table_z_m: float = 0.0
 
     def __post_init__(self):
         if not 0 < self.min_rectangularity <= 1:
             raise ConfigError(f"min_rectangularity must be in (0, 1], got {self.min_rectangularity}")
+        if not set(self.partial_strips) <= {"short", "long"}:
+            raise ConfigError(f"partial_strips must name 'short' and/or 'long' edges, got {self.partial_strips!r}")
         if not isinstance(self.gate_holds, int) or isinstance(self.gate_holds, bool) or self.gate_holds < 0:
             raise ConfigError(f"gate_holds must be a non-negative integer, got {self.gate_holds!r}")
         if not isinstance(self.max_flings_in_row, int) or self.max_flings_in_row < 1:
@@ -172,7 +178,7 @@ class FoldedEdgeDetector:
             return None
         lengths = [np.linalg.norm(box[(i + 1) % 4] - box[i]) for i in range(4)]
         kind = "short" if lengths[best] <= lengths[(best + 1) % 4] else "long"
-        if not (cfg.short_edges if kind == "short" else cfg.long_edges):
+        if kind not in cfg.partial_strips or not (cfg.short_edges if kind == "short" else cfg.long_edges):
             return None
         outline_pts = outline.reshape(-1, 2).astype(float)
         corner = np.stack([outline_pts[int(np.argmin(np.linalg.norm(outline_pts - c, axis=1)))] for c in box])

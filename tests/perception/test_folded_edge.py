@@ -148,8 +148,11 @@ def test_a_corner_turned_under_is_not_a_partial_strip():
     assert FoldedEdgeDetector(_template(cam)).diagnose(frame, mask) is None
 
 
-def test_partial_strips_can_be_switched_off():
+def test_partial_strips_are_diagnosed_along_the_edges_named_only():
     cam = overhead_camera()
     frame, mask = _frame_mask(cam, _partial_long_edge_strip())
-    det = FoldedEdgeDetector(_template(cam), FoldedEdgeConfig(partial_strips=False))
+    det = FoldedEdgeDetector(_template(cam), FoldedEdgeConfig(partial_strips=()))
     assert det.diagnose(frame, mask) is None
+    assert FoldedEdgeDetector(_template(cam), FoldedEdgeConfig(partial_strips=("short",))).diagnose(frame, mask) is None
+    with pytest.raises(ConfigError, match="partial_strips"):
+        FoldedEdgeConfig(partial_strips=("diagonal",))

@@ -35,7 +35,7 @@ def _observe(cam, outline, count):
     BB.set(OBS_COUNT_KEY, count)
 
 
-def _gate(cam, config=FoldedEdgeConfig()):
+def _gate(cam, config=FoldedEdgeConfig(gate_holds=2)):
     flat = render_flat_frame(cam, [towel_outline()])
     gate = Unfolded("gate", s2=0.8, needed=CORNERS, folded_edge=config)
     gate.setup(flat_template=FlatTemplate("towel", {}, outline_m=mask_points_m(flat.rgb[..., 0] > 150, cam)))
@@ -60,11 +60,11 @@ def test_a_strip_holds_the_gate_for_gate_holds_observations_then_it_opens():
     assert "folded back" not in gate.feedback_message
 
 
-def test_a_flat_towel_opens_the_gate_and_holds_can_be_switched_off():
+def test_a_flat_towel_opens_the_gate_and_holds_are_off_by_default():
     cam = overhead_camera()
     _observe(cam, towel_outline(), 1)
     assert _tick(_gate(cam)) == Status.SUCCESS
     _observe(cam, _partial_strip(), 1)
-    assert _tick(_gate(cam, FoldedEdgeConfig(gate_holds=0))) == Status.SUCCESS
+    assert _tick(_gate(cam, FoldedEdgeConfig())) == Status.SUCCESS
     gate = _gate(cam)
     assert _tick(gate) == Status.FAILURE and "an edge lies folded back" in gate.feedback_message
