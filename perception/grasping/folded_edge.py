@@ -51,7 +51,7 @@ class FoldedEdgeConfig:
     # min_partial_edge_fraction of its area and of no other edge for more than
     # max_partial_other_fraction (a corner turned under lies along two edges). Which edges:
     # "long", "short". Flung by the opposite edge, part of a long edge opened (8 development
-    # states, 0.936 -> 0.966), part of a short one did not (4, 0.945 -> 0.881;
+    # states, 0.936 -> 0.966), part of a short one did not (4, 0.931 -> 0.881;
     # docs/results/folded-edge-fling), so by default only long edges.
     partial_strips: tuple[str, ...] = ("long",)
     partial_band_m: float = 0.08
