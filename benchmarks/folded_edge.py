@@ -81,6 +81,17 @@ def strip_folded_nodes(flat_nodes_m: np.ndarray, cols: int, rows_back: int, side
     return n
 
 
+def _draw(seed: int, along: str, partial: bool):
+    """The seed's strip: rows folded back, which side, where a partial strip is deep, yaw, shift."""
+    rng = np.random.default_rng(seed)
+    rows_back, side = int(rng.integers(2, 4)), str(rng.choice(["first", "last"]))
+    partial_from = str(rng.choice(["first", "last"])) if partial else None
+    # the flung edges across the table: along the arms' axis one edge's ends lie out of reach
+    yaw = (np.pi / 2 if along == "short" else 0.0) + float(rng.uniform(-0.3, 0.3))
+    shift = rng.uniform(-0.03, 0.03, 2)
+    return rows_back, side, partial_from, yaw, shift
+
+
 def _grid_cols(flat_nodes_m: np.ndarray) -> int:
     y = np.asarray(flat_nodes_m)[:, 1]
     return int(np.sum(np.isclose(y, y[0])))
@@ -96,12 +107,7 @@ def run_trial(seed: int, config: FoldedEdgeConfig | None = None,
     from skills.fling import Fling
     from trees.grasps import to_skill_params
 
-    rng = np.random.default_rng(seed)
-    rows_back, side = int(rng.integers(2, 4)), str(rng.choice(["first", "last"]))
-    partial_from = str(rng.choice(["first", "last"])) if partial else None
-    # the flung edges across the table: along the arms' axis one edge's ends lie out of reach
-    yaw = (np.pi / 2 if along == "short" else 0.0) + float(rng.uniform(-0.3, 0.3))
-    shift = rng.uniform(-0.03, 0.03, 2)
+    rows_back, side, partial_from, yaw, shift = _draw(seed, along, partial)
     rig = make_rig("towel")
     try:
         w = rig.world
@@ -152,11 +158,7 @@ def run_trial(seed: int, config: FoldedEdgeConfig | None = None,
 def save_strip_state(seed: int, path: Path, along: str = "short", partial: bool = False) -> float:
     """The seed's strip state (as ``run_trial`` draws it) settled on the table and saved for
     ``python -m executive.run --init-file``; returns its mesh coverage."""
-    rng = np.random.default_rng(seed)
-    rows_back, side = int(rng.integers(2, 4)), str(rng.choice(["first", "last"]))
-    partial_from = str(rng.choice(["first", "last"])) if partial else None
-    yaw = (np.pi / 2 if along == "short" else 0.0) + float(rng.uniform(-0.3, 0.3))
-    shift = rng.uniform(-0.03, 0.03, 2)
+    rows_back, side, partial_from, yaw, shift = _draw(seed, along, partial)
     rig = make_rig("towel")
     try:
         w = rig.world
