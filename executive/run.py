@@ -26,7 +26,7 @@ from typing import Callable
 
 from executive.exit_codes import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE
 from kinematics.errors import ConfigError, FabricFoldError, MissingWeights
-from trees.config import FABRICS, POLICY_MODES, PrimitivePolicyConfig, TreeConfig
+from trees.config import FABRICS, POLICY_MODES, TOWEL_FOLD_CARRIES, PrimitivePolicyConfig, TreeConfig
 from trees.gate import PAPER_GATE
 from trees.registry import UnknownTree, default_fabric, known_trees
 
@@ -124,6 +124,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-restore", action="store_true",
                    help="quasi-static candidates from the mask outline only, without the ones that carry a "
                         "misplaced part to its place on the registered flat template (the baseline)")
+    p.add_argument("--fold-carry", choices=TOWEL_FOLD_CARRIES, default=defaults.towel_fold.carry,
+                   help="how a towel fold carries its two picked corners: longer or mean (both by one vector, "
+                        "the corner-to-corner vectors' mean direction at the longer one's length or the mean's: the "
+                        "held edge keeps its direction) or corners (each onto its own opposite corner)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<tree>-<UTC time>/)")
     p.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd",
                    help="also record the episode for the Rerun viewer (images, mask, keypoints, grasps, joints, "
@@ -201,7 +205,7 @@ def parse_options(argv: list[str] | None) -> RunOptions:
                          folded_edge=replace(unfold.folded_edge, enabled=False))
     if a.no_restore:
         unfold = replace(unfold, restore=None)
-    config = replace(base, seed=a.seed, unfold=unfold)
+    config = replace(base, seed=a.seed, unfold=unfold, towel_fold=replace(base.towel_fold, carry=a.fold_carry))
     out = a.out or Path("runs") / f"{a.tree}-{datetime.now(timezone.utc):%Y%m%d-%H%M%S}"
     from executive.weights import keypoint_weights_option
 

@@ -281,6 +281,7 @@ class TshirtFoldConfig:
 
 
 TOWEL_FOLD_ORIENTATIONS = ("across_arms", "longer_side")
+TOWEL_FOLD_CARRIES = ("longer", "mean", "corners")
 
 
 @dataclass(frozen=True)
@@ -301,12 +302,19 @@ class TowelFoldConfig:
     # Where the folds after the first find the corners: "outline" (the folded rectangle's, from the
     # mask; trees.fold_plans.towel_outline_corners) or "keypoints" (the detector's, as the first).
     later_folds_from: str = "outline"
+    # How the two picked corners travel (trees.fold_plans.towel_half): "longer" and "mean" carry
+    # both by one vector (the corner-to-corner vectors' mean direction, at the longer one's length
+    # or at the mean's), so the held edge keeps its direction; "corners" each onto its own
+    # opposite corner.
+    carry: str = "longer"
 
     def __post_init__(self):
         if self.orientation not in TOWEL_FOLD_ORIENTATIONS:
             raise ConfigError(f"towel fold orientation must be one of {TOWEL_FOLD_ORIENTATIONS}, "
                               f"got {self.orientation!r}")
         _fraction("place_fraction", self.place_fraction, 0.5, 1.0)
+        if self.carry not in TOWEL_FOLD_CARRIES:
+            raise ConfigError(f"towel fold carry must be one of {TOWEL_FOLD_CARRIES}, got {self.carry!r}")
         if self.later_folds_from not in ("outline", "keypoints"):
             raise ConfigError(f"later_folds_from must be 'outline' or 'keypoints', got {self.later_folds_from!r}")
         if not isinstance(self.n_folds, int) or self.n_folds < 1:

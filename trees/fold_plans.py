@@ -72,7 +72,9 @@ def tshirt_shoulders_to_waist(keypoints: KeypointSet, config: TshirtFoldConfig) 
 
 def towel_half(keypoints: KeypointSet, config: TowelFoldConfig) -> FoldParams:
     """Fold in half: the two corners of one edge go onto the opposite edge's corners (which edge:
-    ``config.orientation``).
+    ``config.orientation``), each onto its own (``carry="corners"``) or both by one vector, so
+    that the grippers keep their spacing and the held edge its direction: the two corner-to-corner
+    vectors' mean (``"mean"``), or their mean direction at the longer one's length (``"longer"``).
 
     Corners are clockwise from the top-left: c1 top-left, c2 top-right, c3 bottom-right, c4
     bottom-left (perception.keypoints.base)."""
@@ -91,9 +93,20 @@ def towel_half(keypoints: KeypointSet, config: TowelFoldConfig) -> FoldParams:
         spread_top = abs(c1[0] - c2[0])
         spread_left = abs(c1[0] - c4[0])
         pairs = top_onto_bottom if spread_top >= spread_left else left_onto_right
+    carried = [b - a for a, b in pairs]
+    if config.carry != "corners":
+        # The outline's corners of a towel that is not quite a rectangle (a strip folded back cuts
+        # a corner short, a pleat shifts one) carried each onto its own opposite corner skew the
+        # fold line, and the layer lands twisted across the one under it. Both go the same way;
+        # "longer": as far as the longer side, the towel's own extent where a strip folded back
+        # along part of an edge shortens the other.
+        mean = sum(carried) / 2
+        if config.carry == "longer":
+            mean = mean / max(float(np.linalg.norm(mean)), 1e-9) * max(float(np.linalg.norm(v)) for v in carried)
+        carried = [mean, mean]
     f = config.place_fraction
     return FoldParams(picks_px=tuple(_px(a) for a, _ in pairs),
-                      places_px=tuple(_px(a + f * (b - a)) for a, b in pairs))
+                      places_px=tuple(_px(a + f * v) for (a, _), v in zip(pairs, carried)))
 
 
 def towel_outline_corners(mask: np.ndarray) -> KeypointSet:

@@ -1,6 +1,8 @@
 import numpy as np
 import pytest
 
+from kinematics.errors import ConfigError
+
 from fakes import flat_towel_uv, flat_tshirt_uv, keypoint_set
 from trees.config import TowelFoldConfig, TshirtFoldConfig
 from skills.params import FoldParams, PickPlaceParams
@@ -70,6 +72,24 @@ def test_towel_across_arms_splits_the_picks_along_u():
     q = towel_half(keypoint_set("towel", skew), TowelFoldConfig(place_fraction=1.0))
     assert q.picks_px == ((10.0, 20.0), (60.0, 20.0))
     assert q.places_px == ((12.0, 4.0), (62.0, 4.0))
+
+
+def test_towel_corners_carried_by_one_vector():
+    """A strip folded back under the bottom-left corner lifts corner4 by 6 px: carried onto their
+    own opposite corners the two picks would travel 14 and 20 px and the held edge would turn;
+    carried by one vector both travel the same way, the mean (17 px) or the longer side (20 px),
+    and the edge lands parallel to where it was."""
+    cut = {"corner1": (12.0, 14.0), "corner2": (52.0, 14.0), "corner3": (52.0, 34.0), "corner4": (12.0, 28.0)}
+    own = towel_half(keypoint_set("towel", cut), TowelFoldConfig(place_fraction=1.0, carry="corners"))
+    assert own.places_px == ((12.0, 28.0), (52.0, 34.0))
+    mean = towel_half(keypoint_set("towel", cut), TowelFoldConfig(place_fraction=0.5, carry="mean"))
+    assert mean.picks_px == ((12.0, 14.0), (52.0, 14.0))
+    assert mean.places_px == (pytest.approx((12.0, 22.5)), pytest.approx((52.0, 22.5)))
+    longer = towel_half(keypoint_set("towel", cut), TowelFoldConfig(place_fraction=0.5))
+    assert TowelFoldConfig().carry == "longer"
+    assert longer.places_px == (pytest.approx((12.0, 24.0)), pytest.approx((52.0, 24.0)))
+    with pytest.raises(ConfigError, match="carry"):
+        TowelFoldConfig(carry="each")
 
 
 def test_degenerate_towel_corners_refused():
