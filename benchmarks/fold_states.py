@@ -104,7 +104,8 @@ def render(data: dict) -> str:
     """``results.md`` from a ``results.json`` of this benchmark alone."""
     meta, trials = data["meta"], data["trials"]
     fmt = lambda v, f: "-" if v is None else format(v, f)  # noqa: E731
-    lines = [f"# fold_towel from {len(trials)} saved towel states past the gate, carry = {data['carry']}", "",
+    lines = [f"# fold_towel from {len(trials)} saved towel states past the unfold gate", "",
+             f"Fold carry: `{data['carry']}` (`TowelFoldConfig.carry`)", "",
              f"Command: `{meta['command']}`", "", f"Commit: `{meta.get('commit')}`", "",
              "| state | seed | coverage at the fold | folded | area x ideal | mean node distance (cm) | why not |",
              "|---|---|---|---|---|---|---|"]
