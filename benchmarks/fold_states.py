@@ -1,7 +1,7 @@
 """``fold_towel`` from saved towel states that lie past the unfold gate: how often the fold itself
 succeeds, per fold plan.
 
-    python -m benchmarks.fold_states --states DIR [--census CENSUS_DIR] --carry longer|mean|corners --out DIR
+    python -m benchmarks.fold_states --states DIR [--census CENSUS_DIR] --carry longer|corners --out DIR
 
 The states are ``.npz`` cloth states whose name ends in their development seed, e.g. the strip
 states of ``python -m benchmarks.folded_edge --states-only DIR`` (``long-partial-2004.npz``);

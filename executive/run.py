@@ -125,9 +125,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="quasi-static candidates from the mask outline only, without the ones that carry a "
                         "misplaced part to its place on the registered flat template (the baseline)")
     p.add_argument("--fold-carry", choices=TOWEL_FOLD_CARRIES, default=defaults.towel_fold.carry,
-                   help="how a towel fold carries its two picked corners: longer or mean (both by one vector, "
-                        "the corner-to-corner vectors' mean direction at the longer one's length or the mean's: the "
-                        "held edge keeps its direction) or corners (each onto its own opposite corner)")
+                   help="how a towel fold carries its two picked corners: longer (both by one vector, the "
+                        "corner-to-corner vectors' mean direction at the longer one's length: the held edge keeps "
+                        "its direction) or corners (each onto its own opposite corner)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/<tree>-<UTC time>/)")
     p.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd",
                    help="also record the episode for the Rerun viewer (images, mask, keypoints, grasps, joints, "

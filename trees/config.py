@@ -281,7 +281,7 @@ class TshirtFoldConfig:
 
 
 TOWEL_FOLD_ORIENTATIONS = ("across_arms", "longer_side")
-TOWEL_FOLD_CARRIES = ("longer", "mean", "corners")
+TOWEL_FOLD_CARRIES = ("longer", "corners")
 
 
 @dataclass(frozen=True)
@@ -302,10 +302,10 @@ class TowelFoldConfig:
     # Where the folds after the first find the corners: "outline" (the folded rectangle's, from the
     # mask; trees.fold_plans.towel_outline_corners) or "keypoints" (the detector's, as the first).
     later_folds_from: str = "outline"
-    # How the two picked corners travel (trees.fold_plans.towel_half): "longer" and "mean" carry
-    # both by one vector (the corner-to-corner vectors' mean direction, at the longer one's length
-    # or at the mean's), so the held edge keeps its direction; "corners" each onto its own
-    # opposite corner.
+    # How the two picked corners travel (trees.fold_plans.towel_half): "longer" both by one vector
+    # (the corner-to-corner vectors' mean direction, at the longer one's length), "corners" each
+    # onto its own opposite corner. From 26 development states past the gate: folded 22 and 9
+    # (docs/results/fold-carry).
     carry: str = "longer"
 
     def __post_init__(self):

@@ -72,9 +72,9 @@ def tshirt_shoulders_to_waist(keypoints: KeypointSet, config: TshirtFoldConfig) 
 
 def towel_half(keypoints: KeypointSet, config: TowelFoldConfig) -> FoldParams:
     """Fold in half: the two corners of one edge go onto the opposite edge's corners (which edge:
-    ``config.orientation``), each onto its own (``carry="corners"``) or both by one vector, so
-    that the grippers keep their spacing and the held edge its direction: the two corner-to-corner
-    vectors' mean (``"mean"``), or their mean direction at the longer one's length (``"longer"``).
+    ``config.orientation``), each onto its own (``carry="corners"``) or both by one vector, the
+    two corner-to-corner vectors' mean direction at the longer one's length (``"longer"``), so that
+    the grippers keep their spacing and the held edge its direction.
 
     Corners are clockwise from the top-left: c1 top-left, c2 top-right, c3 bottom-right, c4
     bottom-left (perception.keypoints.base)."""
@@ -97,13 +97,12 @@ def towel_half(keypoints: KeypointSet, config: TowelFoldConfig) -> FoldParams:
     if config.carry != "corners":
         # The outline's corners of a towel that is not quite a rectangle (a strip folded back cuts
         # a corner short, a pleat shifts one) carried each onto its own opposite corner skew the
-        # fold line, and the layer lands twisted across the one under it. Both go the same way;
-        # "longer": as far as the longer side, the towel's own extent where a strip folded back
-        # along part of an edge shortens the other.
+        # fold line, and the layer lands twisted across the one under it. Both go the same way, as
+        # far as the longer side: the towel's own extent where a strip folded back along part of
+        # an edge shortens the other.
         mean = sum(carried) / 2
-        if config.carry == "longer":
-            mean = mean / max(float(np.linalg.norm(mean)), 1e-9) * max(float(np.linalg.norm(v)) for v in carried)
-        carried = [mean, mean]
+        reach = max(float(np.linalg.norm(v)) for v in carried)
+        carried = [mean / max(float(np.linalg.norm(mean)), 1e-9) * reach] * 2
     f = config.place_fraction
     return FoldParams(picks_px=tuple(_px(a) for a, _ in pairs),
                       places_px=tuple(_px(a + f * v) for (a, _), v in zip(pairs, carried)))

@@ -77,17 +77,22 @@ def test_towel_across_arms_splits_the_picks_along_u():
 def test_towel_corners_carried_by_one_vector():
     """A strip folded back under the bottom-left corner lifts corner4 by 6 px: carried onto their
     own opposite corners the two picks would travel 14 and 20 px and the held edge would turn;
-    carried by one vector both travel the same way, the mean (17 px) or the longer side (20 px),
-    and the edge lands parallel to where it was."""
+    carried by one vector both travel as far as the longer side (20 px) and the edge lands parallel
+    to where it was."""
     cut = {"corner1": (12.0, 14.0), "corner2": (52.0, 14.0), "corner3": (52.0, 34.0), "corner4": (12.0, 28.0)}
     own = towel_half(keypoint_set("towel", cut), TowelFoldConfig(place_fraction=1.0, carry="corners"))
     assert own.places_px == ((12.0, 28.0), (52.0, 34.0))
-    mean = towel_half(keypoint_set("towel", cut), TowelFoldConfig(place_fraction=0.5, carry="mean"))
-    assert mean.picks_px == ((12.0, 14.0), (52.0, 14.0))
-    assert mean.places_px == (pytest.approx((12.0, 22.5)), pytest.approx((52.0, 22.5)))
-    longer = towel_half(keypoint_set("towel", cut), TowelFoldConfig(place_fraction=0.5))
     assert TowelFoldConfig().carry == "longer"
+    longer = towel_half(keypoint_set("towel", cut), TowelFoldConfig(place_fraction=0.5))
+    assert longer.picks_px == ((12.0, 14.0), (52.0, 14.0))
     assert longer.places_px == (pytest.approx((12.0, 24.0)), pytest.approx((52.0, 24.0)))
+    # Tilted towel: the direction is the mean of the two sides', the length the longer one's.
+    tilt = {"corner1": (10.0, 10.0), "corner2": (50.0, 10.0), "corner3": (54.0, 30.0), "corner4": (10.0, 26.0)}
+    p = towel_half(keypoint_set("towel", tilt), TowelFoldConfig(place_fraction=1.0))
+    step = np.subtract(p.places_px[1], p.picks_px[1])
+    assert np.subtract(p.places_px[0], p.picks_px[0]) == pytest.approx(step)
+    assert np.linalg.norm(step) == pytest.approx(np.hypot(4.0, 20.0))
+    assert step[0] / step[1] == pytest.approx(2.0 / 18.0)
     with pytest.raises(ConfigError, match="carry"):
         TowelFoldConfig(carry="each")
 
