@@ -5,7 +5,8 @@ Time advances in control periods of ``substeps`` physics steps. Speed levers (ea
 
 - ``skip_resting_physics``: while no cloth is grasped and the cloth is at rest, nothing in the
   world can move it (arms only touch cloth through grasp anchors), so control periods advance the
-  clock and set the arm joints kinematically along the trajectory without physics steps;
+  clock and set the arm joints kinematically along the trajectory without physics steps (at its
+  velocity; a motion that has run physics keeps running it to its end);
 - settle detection: the cloth counts as at rest once its fastest node is below
   ``settle_speed_m_s`` for ``settle_periods`` control periods, or once nothing has touched it for
   ``untouched_rest_s`` (see ``WorldConfig``); ``hold(until_settled=True)`` ends then;
@@ -138,6 +139,8 @@ class _Motion:
     trajectory: object
     start_s: float
     duration_s: float
+    # set once a control period of this motion ran physics: the rest of it does too (see step)
+    physics: bool = False
 
 
 @dataclass
@@ -244,14 +247,27 @@ class PybulletWorld:
     def step(self) -> bool:
         """One control period. Physics runs unless nothing is grasped and the cloth rests."""
         act = self._activity
+        moving = isinstance(act, _Motion)
+        # A motion that has run physics keeps it to its end: its joints track the trajectory a
+        # little behind, and setting them onto it when the cloth comes to rest mid-motion is a
+        # jump the real arm does not make. The motion monitor read it as an acceleration past the
+        # limit (census seed 2013: 5.79 rad/s^2 against 4.94 in the retreat after its first
+        # fling, docs/results/census-towel-crumpled; the cloth dropped 3 cm under a joint motion
+        # in tests/sim/test_world.py: 8.1).
         skip = (self.config.skip_resting_physics and self._settled and not self._holding_any()
-                and not self.config.gui)
+                and not self.config.gui and not (moving and act.physics))
         if skip:
             self._time_s += self.control_period_s
-            if isinstance(act, _Motion):
+            if moving:
                 t = min(self._time_s - act.start_s, act.duration_s)
-                self.arms.set_positions_rad(act.trajectory.positions_at(t))
+                q = np.asarray(act.trajectory.positions_at(t), dtype=float)
+                q_next = np.asarray(act.trajectory.positions_at(min(t + self.physics_dt_s, act.duration_s)))
+                # at the trajectory's velocity, so that physics taking over (the cloth touched)
+                # starts the joints moving, not from rest
+                self.arms.set_positions_rad(q, (q_next - q) / self.physics_dt_s)
         else:
+            if moving:
+                act.physics = True
             for _ in range(self.substeps):
                 self._time_s += self.physics_dt_s
                 if isinstance(act, _Motion):

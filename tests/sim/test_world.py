@@ -190,3 +190,34 @@ def test_grasp_lift_place_moves_the_grasped_node_within_3cm(world):
     assert np.linalg.norm(final[:2] - target[:2]) < 0.03
     assert final[2] < 0.03
     assert stability_problem(world.cloth_nodes_m()) == ""
+
+
+def test_a_motion_that_began_with_physics_keeps_it_when_the_cloth_comes_to_rest(world):
+    """The cloth, dropped from 3 cm, comes to rest while the arms move. Kinematic stepping taking
+    over then would set the joints, which track the trajectory a little behind under physics,
+    onto it in one control period: through the motion monitor that read above the acceleration
+    limit. The motion keeps physics to its end, and the monitor sees no violation."""
+    from kinematics.trajectory import JointLimits, TrajectoryPlanner
+    from skills.monitor import MonitorConfig, MonitoredBackend
+
+    da = world.dual_arm
+    world.set_cloth_state(world.flat_nodes_m() + np.array([0.0, 0.0, 0.03]))
+    assert not world.cloth_settled
+    limits = JointLimits.gen3_urdf()
+    monitor = MonitoredBackend(world, da, limits=limits, config=MonitorConfig(mode="record"))
+    q0 = world.joint_positions_rad()
+    q1 = q0.copy()
+    q1[[1, 3, 8, 10]] += 0.6
+    traj = TrajectoryPlanner(da, limits=limits).plan(q0, q1)
+    monitor.execute(traj)
+    settled_at, steps_after_rest, last_steps = None, 0, world.n_physics_steps
+    while monitor.step():
+        if settled_at is None and world.cloth_settled:
+            settled_at = world.time_s()
+        elif settled_at is not None:
+            steps_after_rest += world.n_physics_steps - last_steps
+        last_steps = world.n_physics_steps
+    assert settled_at is not None, "the cloth should come to rest before the motion ends"
+    assert steps_after_rest > 0, "the motion should have kept physics after the cloth came to rest"
+    assert monitor.violations == [], monitor.summary()
+    np.testing.assert_allclose(world.joint_positions_rad(), q1, atol=0.02)
