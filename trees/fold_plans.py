@@ -95,11 +95,10 @@ def towel_half(keypoints: KeypointSet, config: TowelFoldConfig) -> FoldParams:
         pairs = top_onto_bottom if spread_top >= spread_left else left_onto_right
     carried = [b - a for a, b in pairs]
     if config.carry != "corners":
-        # The outline's corners of a towel that is not quite a rectangle (a strip folded back cuts
-        # a corner short, a pleat shifts one) carried each onto its own opposite corner skew the
+        # The outline's corners of a towel that is not quite a rectangle (a strip folded back along
+        # part of an edge cuts a corner short) carried each onto its own opposite corner skew the
         # fold line, and the layer lands twisted across the one under it. Both go the same way, as
-        # far as the longer side: the towel's own extent where a strip folded back along part of
-        # an edge shortens the other.
+        # far as the longer side: the towel's own extent where the strip shortens the other.
         mean = sum(carried) / 2
         reach = max(float(np.linalg.norm(v)) for v in carried)
         carried = [mean / max(float(np.linalg.norm(mean)), 1e-9) * reach] * 2
