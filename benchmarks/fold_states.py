@@ -24,6 +24,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
+
 from executive.exit_codes import EXIT_USAGE
 from executive.seeds import DEVELOPMENT, split_of
 from trees.config import TOWEL_FOLD_CARRIES, TowelFoldConfig
@@ -68,7 +70,9 @@ def states_in(folder: Path) -> list[FoldState]:
 def census_gate_states(census: Path) -> list[FoldState]:
     """Per episode of a ``benchmarks.census`` folder that began folding, the cloth state the
     observation that opened the gate saved (``cloth_NN.npz``: the initial observation is 01, each
-    unfold action adds one)."""
+    unfold action adds one). The first fold step observes the same cloth again, so the next file
+    must hold the same nodes; an episode where it does not (an observation retried, say) is left
+    out with a line saying so, rather than folded from a state the gate never saw."""
     out = []
     for trial in sorted(Path(census).glob("trials/*/seed-*")):
         summary = trial / "summary.json"
@@ -77,9 +81,14 @@ def census_gate_states(census: Path) -> list[FoldState]:
         s = json.loads(summary.read_text())
         if not s.get("fold_actions"):
             continue
-        path = trial / f"cloth_{int(s['unfold_actions']) + 1:02d}.npz"
-        if path.is_file():
-            out.append(FoldState(f"census-{s['seed']}", path, int(s["seed"])))
+        k = int(s["unfold_actions"]) + 1
+        path, again = trial / f"cloth_{k:02d}.npz", trial / f"cloth_{k + 1:02d}.npz"
+        if not (path.is_file() and again.is_file()
+                and np.array_equal(np.load(path)["nodes_m"], np.load(again)["nodes_m"])):
+            print(f"benchmarks.fold_states: {trial.name}: no saved state matches its first fold step's "
+                  f"observation; left out", file=sys.stderr)
+            continue
+        out.append(FoldState(f"census-{s['seed']}", path, int(s["seed"])))
     return out
 
 
@@ -119,7 +128,7 @@ def render(data: dict) -> str:
 
 
 def main(argv=None) -> int:
-    from executive.evaluate import render_command
+    from executive.evaluate import render_command, write_record
 
     argv = sys.argv[1:] if argv is None else argv
     rc = render_command(argv, lambda path: render(json.loads(path.read_text())))
@@ -177,10 +186,8 @@ def main(argv=None) -> int:
             "rows": {f"towel folded from states past the gate (carry {args.carry})":
                      {"now": folded / len(results)}},
             "summary": {"folded": folded, "trials": len(results)},
-            "trials": [{**asdict(r)} for r in results]}
-    (args.out / "results.json").write_text(json.dumps(data, indent=1) + "\n")
-    (args.out / "results.md").write_text(render(json.loads(json.dumps(data))))
-    print(f"wrote {args.out / 'results.json'} and results.md")
+            "trials": [asdict(r) for r in results]}
+    write_record(args.out, data, render)
     return 0
 
 

@@ -203,7 +203,7 @@ def render(data: dict) -> str:
 
 
 def main(argv=None) -> int:
-    from executive.evaluate import render_command
+    from executive.evaluate import render_command, write_record
 
     argv = sys.argv[1:] if argv is None else argv
     rc = render_command(argv, lambda path: render(json.loads(path.read_text())))
@@ -260,10 +260,7 @@ def main(argv=None) -> int:
                 "after fling by the unfolded edge": {"now": summary["mean_after_unfolded_edge"]},
                 "after fling by the folded edge": {"now": summary["mean_after_folded_edge"]}}
         data = {"meta": dict(meta), "rows": rows, "summary": summary, "trials": [asdict(t) for t in trials]}
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "results.json").write_text(json.dumps(data, indent=1) + "\n")
-        (args.out / "results.md").write_text(render(json.loads(json.dumps(data))))
-        print(f"wrote {args.out / 'results.json'} and results.md")
+        write_record(args.out, data, render)
     return 0
 
 

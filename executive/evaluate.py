@@ -472,6 +472,16 @@ def render_command(argv: list[str], render_file, markdown_name: str = "results.m
     return 0
 
 
+def write_record(folder: Path, data: dict, render_data) -> None:
+    """``folder/results.json`` from ``data`` and ``folder/results.md`` from ``render_data`` of the
+    JSON as read back (what ``render_command`` would render from the file), and says so."""
+    folder.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(data, indent=1) + "\n"
+    (folder / "results.json").write_text(text)
+    (folder / "results.md").write_text(render_data(json.loads(text)))
+    print(f"wrote {folder / 'results.json'} and results.md")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     rc = render_command(argv, render)

@@ -94,7 +94,7 @@ def towel_half(keypoints: KeypointSet, config: TowelFoldConfig) -> FoldParams:
         spread_left = abs(c1[0] - c4[0])
         pairs = top_onto_bottom if spread_top >= spread_left else left_onto_right
     carried = [b - a for a, b in pairs]
-    if config.carry != "corners":
+    if config.carry == "longer":
         # The outline's corners of a towel that is not quite a rectangle (a strip folded back along
         # part of an edge cuts a corner short) carried each onto its own opposite corner skew the
         # fold line, and the layer lands twisted across the one under it. Both go the same way, as

@@ -1,4 +1,5 @@
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,6 +32,36 @@ def test_census_states_are_where_the_gate_opened(tmp_path):
             _state(trial / f"cloth_{k:02d}.npz")
     got = census_gate_states(tmp_path)
     assert [(s.name, s.seed, s.path.name) for s in got] == [("census-2011", 2011, "cloth_09.npz")]
+    # An extra observation (a retry) shifts the count: the state after it is not the fold's start.
+    moved = tmp_path / "trials" / "multi" / "seed-2011" / "cloth_10.npz"
+    np.savez(moved, nodes_m=np.ones((4, 3)), flat_nodes_m=np.zeros((4, 3)))
+    assert census_gate_states(tmp_path) == []
+
+
+def test_a_state_runs_as_its_own_episode_and_its_verdict_is_read(tmp_path, monkeypatch):
+    """run_state's command line and how it reads the episode's summary (the episode itself is
+    executive.run's, tested there); an episode that wrote no summary is a miss that says so."""
+    calls = []
+
+    def fake_run(cmd, **kwargs):
+        calls.append(cmd)
+        out = Path(cmd[cmd.index("--out") + 1])
+        if "2004" in cmd[cmd.index("--seed") + 1]:
+            out.mkdir(parents=True)
+            (out / "summary.json").write_text(json.dumps({
+                "folded": False, "coverage_after_unfold": 0.93, "fold_actions": 2,
+                "fold_verdict": {"area_ratio": 1.19, "mean_distance_m": 0.024, "reason": "area 1.19 x ideal"}}))
+
+    monkeypatch.setattr(fold_states.subprocess, "run", fake_run)
+    state = FoldState("long-partial-2004", tmp_path / "long-partial-2004.npz", 2004)
+    r = fold_states.run_state(state, "corners", tmp_path / "out")
+    cmd = calls[0]
+    assert cmd[1:5] == ["-m", "executive.run", "--tree", "fold_towel"]
+    assert cmd[cmd.index("--init-file") + 1] == str(state.path) and cmd[cmd.index("--fold-carry") + 1] == "corners"
+    assert (r.folded, r.area_ratio, r.mean_distance_cm, r.reason, r.coverage_start, r.fold_actions) == \
+        (False, 1.19, pytest.approx(2.4), "area 1.19 x ideal", 0.93, 2)
+    none = fold_states.run_state(FoldState("x-2005", tmp_path / "x-2005.npz", 2005), "longer", tmp_path / "out")
+    assert not none.folded and none.reason == "no summary written"
 
 
 def test_bad_usage_is_one_line_and_exit_2(tmp_path, capsys):

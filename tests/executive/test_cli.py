@@ -30,6 +30,7 @@ def test_unknown_tree_lists_known(capsys):
     (["--tree", "fold_towel", "--init", "tucked_sleeve"], ["tucked_sleeve", "towel"]),
     (["--bogus"], ["--bogus"]),
     (["--policy", "sock"], ["unknown policy", "sock"]),
+    (["--fold-carry", "each"], ["--fold-carry", "each"]),
 ])
 def test_bad_options_give_one_line_and_exit_2(argv, words, capsys, tmp_path):
     assert main(argv + ["--out", str(tmp_path / "o"), "--dump-only"]) == 2
@@ -94,6 +95,13 @@ def test_paper_gate_turns_our_unfold_additions_off():
     assert paper.flat_gate == PAPER_GATE and paper.flat_gate.bar_for("towel") is None
     assert not paper.stall_escape.enabled and not paper.folded_edge.enabled
     assert paper.policy.drag_below_ratio == 1.0
+
+
+def test_fold_carry_reaches_the_towel_fold_config():
+    from executive.run import parse_options
+
+    assert parse_options(["--tree", "fold_towel"]).config.towel_fold.carry == "longer"
+    assert parse_options(["--tree", "fold_towel", "--fold-carry", "corners"]).config.towel_fold.carry == "corners"
 
 
 def test_the_shipped_unet_is_the_default_keypoint_detector(capsys, tmp_path):
