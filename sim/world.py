@@ -253,7 +253,7 @@ class PybulletWorld:
         # jump the real arm does not make. The motion monitor read it as an acceleration past the
         # limit (census seed 2013: 5.79 rad/s^2 against 4.94 in the retreat after its first
         # fling, docs/results/census-towel-crumpled; the cloth dropped 3 cm under a joint motion
-        # in tests/sim/test_world.py: 8.1).
+        # in tests/sim/test_world.py: four, each 8.1).
         skip = (self.config.skip_resting_physics and self._settled and not self._holding_any()
                 and not self.config.gui and not (moving and act.physics))
         if skip:
