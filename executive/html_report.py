@@ -427,7 +427,10 @@ def explain_choice(choice: dict | None, row: dict, summary: dict) -> list[str]:
     if choice.get("restore_drag"):
         lines.append("restore: the part lies over or under the body, so a pick & drag with the other arm "
                      "pinning the body")
-    if choice.get("fallback_from"):
+    if choice.get("line_fling_withheld"):
+        lines.append(f"fallback: the chosen {choice['fallback_from']} had only centre-line grasps (no edge known), "
+                     f"withheld at this coverage: {primitive} instead")
+    elif choice.get("fallback_from"):
         lines.append(f"fallback: the chosen {choice['fallback_from']} had no valid grasp, {primitive} used instead")
     if choice.get("primitive") not in (None, row.get("primitive")):
         lines.append(f"(the policy chose {choice.get('primitive')}; the attempt ran {row.get('primitive')})")

@@ -15,6 +15,7 @@ stop, the trace is flushed and the summary written (status INTERRUPTED); then th
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import sys
@@ -112,8 +113,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--paper-gate", action="store_true",
                    help="the paper's unfold loop exactly: gate = coverage > S2 and keypoints seen (no towel "
                         "flat bar of 0.9), no stall-escape fling, no quasi-static override when the body lies "
-                        "registered in place, no folded-edge fling of a towel, Eq. 4 drags whenever d_ss < d0 "
-                        "(no 10 %% tolerance) (all five are our additions, on by default)")
+                        "registered in place, no folded-edge fling of a towel, no centre-line flings withheld, "
+                        "Eq. 4 drags whenever d_ss < d0 (no 10 %% tolerance) (all six are our additions, on by "
+                        "default)")
+    p.add_argument("--line-fling-below", type=float, default=defaults.unfold.line_fling.max_coverage,
+                   metavar="C",
+                   help="flings held at the mask's extremes on a line through its centre (no towel edge known) "
+                        "only below coverage C; above it such an action becomes a pick & place (towel; inf: at any "
+                        "coverage)")
     # record, not enforce, by default: the measured joints of a fling's lay-down with the towel held
     # reach 1.2 x the acceleration limit the commanded trajectory keeps (crumpled towel, seed 2000),
     # and enforcing that stopped the episode after its first action.
@@ -200,9 +207,14 @@ def parse_options(argv: list[str] | None) -> RunOptions:
     if a.paper_gate:
         unfold = replace(unfold, flat_gate=PAPER_GATE, stall_escape=replace(unfold.stall_escape, enabled=False),
                          policy=replace(unfold.policy, drag_below_ratio=1.0))
+    if not (a.line_fling_below >= 0):  # NaN too
+        raise UsageError(f"--line-fling-below must be a coverage >= 0 (or inf), got {a.line_fling_below}")
+    unfold = replace(unfold, line_fling=replace(unfold.line_fling, max_coverage=None
+                                                if math.isinf(a.line_fling_below) else a.line_fling_below))
     if a.paper_gate:
         unfold = replace(unfold, body_in_place=replace(unfold.body_in_place, enabled=False),
-                         folded_edge=replace(unfold.folded_edge, enabled=False))
+                         folded_edge=replace(unfold.folded_edge, enabled=False),
+                         line_fling=replace(unfold.line_fling, max_coverage=None))
     if a.no_restore:
         unfold = replace(unfold, restore=None)
     config = replace(base, seed=a.seed, unfold=unfold, towel_fold=replace(base.towel_fold, carry=a.fold_carry))

@@ -14,7 +14,7 @@ from perception.grasping.recentre import RecentreConfig
 from perception.grasping.restore import RestoreConfig
 from perception.keypoints.base import KEYPOINT_NAMES
 from trees.gate import FlatGateConfig
-from trees.grasps import CandidateParamsConfig
+from trees.grasps import CandidateParamsConfig, LineFlingConfig
 from trees.validity import ActionValidityConfig
 
 FABRICS = tuple(KEYPOINT_NAMES)
@@ -209,6 +209,9 @@ class UnfoldConfig:
     # A towel open but for a strip folded back along one edge is flung by that edge or the one
     # opposite, not pulled (pulls slide both layers; perception.grasping.folded_edge). Only in "multi".
     folded_edge: FoldedEdgeConfig = field(default_factory=FoldedEdgeConfig)
+    # Centre-line flings (no garment edge known) only below a coverage; above it such an action
+    # becomes a pull (trees.grasps.LineFlingConfig). Only in "multi".
+    line_fling: LineFlingConfig = field(default_factory=LineFlingConfig)
     # A cloth the image border cuts is carried back toward the view centre before the unfold goes
     # on (trees.recentre); None: the cut is recorded and nothing is done about it.
     recentre: RecentreConfig | None = field(default_factory=RecentreConfig)

@@ -9,7 +9,7 @@ import py_trees
 from py_trees.common import Access, Status
 
 from kinematics.errors import ConfigError, FabricFoldError
-from perception.grasping.base import GraspAction, GraspPolicy
+from perception.grasping.base import GraspAction, GraspPolicy, is_centre_line_fling
 from perception.grasping.folded_edge import FoldedEdgeConfig, FoldedEdgeDetector
 from perception.grasping.restore import RestoreConfig, RestorePlanner
 from skills.params import LineGraspParams, PickPlaceParams
@@ -42,6 +42,32 @@ class CandidateParamsConfig:
         v = self.pick_place_lift_m
         if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise ConfigError(f"pick_place_lift_m must be positive (or None for the skill's own), got {v!r}")
+
+
+@dataclass(frozen=True)
+class LineFlingConfig:
+    """Centre-line flings (``perception.grasping.base.is_centre_line_fling``: held at the mask's
+    extremes on a line through its centre, no garment edge known) only below ``max_coverage``, for
+    the fabrics named. Above it an action whose fling candidates are all centre lines falls back
+    to the quasi-static primitive (``UnfoldConfig.primitive_fallbacks``), as if no fling were valid.
+    A towel held by two points of its outline instead of one edge's ends lands folded; from an
+    open towel that loses more than a pull gains (docs/results/line-fling). None: at any coverage."""
+
+    max_coverage: float | None = 0.6
+    fabrics: tuple[str, ...] = ("towel",)
+
+    def __post_init__(self):
+        v = self.max_coverage
+        if v is not None and not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                                  and v >= 0):
+            raise ConfigError(f"LineFlingConfig.max_coverage must be a number >= 0 or None, got {v!r}")
+        if not isinstance(self.fabrics, tuple) or not all(isinstance(f, str) for f in self.fabrics):
+            raise ConfigError(f"LineFlingConfig.fabrics must be a tuple of fabric names, got {self.fabrics!r}")
+
+    def withholds(self, fabric: str | None, coverage: float | None) -> bool:
+        """Whether centre-line flings are withheld from ``fabric`` at ``coverage``."""
+        return (self.max_coverage is not None and fabric in self.fabrics and coverage is not None
+                and float(coverage) >= self.max_coverage)
 
 
 def to_skill_params(action: GraspAction, config: CandidateParamsConfig | None = None):
@@ -136,10 +162,15 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
     def __init__(self, name: str, policy: GraspPolicy, k: int, oversample: int = 1,
                  validity: ActionValidity | None = None, validity_config: ActionValidityConfig | None = None,
                  fallbacks: dict[str, tuple[str, ...]] | None = None, repeat_guard=None,
-                 restore_config: RestoreConfig | None = None, folded_edge: FoldedEdgeConfig | None = None):
+                 restore_config: RestoreConfig | None = None, folded_edge: FoldedEdgeConfig | None = None,
+                 line_fling: LineFlingConfig | None = None, fabric: str | None = None):
         """``validity`` filters the proposals; when None and ``validity_config`` is given, it is
-        built in ``setup`` from the ``dual_arm`` the skills get (no dual_arm: no filtering)."""
+        built in ``setup`` from the ``dual_arm`` the skills get (no dual_arm: no filtering).
+        ``line_fling`` withholds centre-line flings of ``fabric`` above its coverage (None: never)."""
         super().__init__(name=name)
+        self.line_fling = line_fling
+        self.fabric = fabric
+        self._line_flings_withheld = 0
         self.policy = policy
         self.k = k
         self.oversample = oversample
@@ -174,15 +205,20 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
 
     def update(self) -> Status:
         choice = self.bb.get(PRIMITIVE_KEY)
+        self._line_flings_withheld = 0
         tried = []
         for primitive, restore_only in self._attempt_order(choice):
             fresh, n_proposed, n_refused, invalid = self._candidates_for(primitive, restore_only)
             tried.append(f"{primitive}: {len(fresh)} of {n_proposed} proposed "
                          f"({n_refused} already refused, {len(invalid)} invalid)")
+            if primitive == "fling" and self._line_flings_withheld:
+                tried[-1] += (f", {self._line_flings_withheld} centre-line flings withheld at coverage >= "
+                              f"{self.line_fling.max_coverage:.2f}")
             if fresh:
                 break
         if fresh and primitive != choice.primitive:
-            self.bb.set(PRIMITIVE_KEY, replace(choice, primitive=primitive, fallback_from=choice.primitive))
+            self.bb.set(PRIMITIVE_KEY, replace(choice, primitive=primitive, fallback_from=choice.primitive,
+                                               line_fling_withheld=self._line_flings_withheld > 0))
         elif not fresh:
             primitive, restore_only = self._attempt_order(choice)[0]  # report the choice's own emptiness
             fresh, n_proposed, n_refused, invalid = self._candidates_for(primitive, restore_only)
@@ -232,12 +268,21 @@ class ChooseGrasps(py_trees.behaviour.Behaviour):
         if wrong:
             raise FabricFoldError(f"grasp policy {getattr(self.policy, 'name', self.policy)!r} returned "
                                   f"{wrong} candidates when asked for {primitive!r}")
+        if primitive == "fling" and self._withholds_line_flings():
+            kept = [a for a in proposed if not is_centre_line_fling(a)]
+            self._line_flings_withheld = len(proposed) - len(kept)
+            proposed = kept
         refused = {_grasp_key(params) for p, params in (self.bb.get(REFUSED_KEY) if self.bb.exists(REFUSED_KEY)
                                                         else ()) if p == primitive}
         untried = [a for a in proposed if _params_or_none(a) not in refused]
         untried = self._demote_repeats(untried, primitive)
         fresh, invalid = filter_valid(self.validity, frame, mask, untried, self.k)
         return fresh, len(proposed), len(proposed) - len(untried), invalid
+
+    def _withholds_line_flings(self) -> bool:
+        if self.line_fling is None or not self.bb.exists(OBS_COVERAGE_KEY):
+            return False
+        return self.line_fling.withholds(self.fabric, self.bb.get(OBS_COVERAGE_KEY))
 
     def _last_fling_px(self) -> tuple[float, float] | None:
         """Centre of the grasp line of the last executed unfold fling, if any."""

@@ -109,6 +109,9 @@ class PrimitiveChoice:
     same_side: tuple[SameSideMeasure, ...] = ()
     # set when the chosen primitive had no valid grasp and this one was used instead
     fallback_from: str | None = None
+    # with fallback_from "fling": its only candidates were centre-line flings, withheld at this
+    # coverage (trees.grasps.LineFlingConfig)
+    line_fling_withheld: bool = False
     # a fling chosen because the quasi-static actions stalled (StallEscapeConfig), not drawn
     stall_escape: bool = False
     # quasi-static although Eq. 3 drew a fling: the body lies on its registered place and a part

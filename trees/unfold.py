@@ -83,7 +83,10 @@ def build_unfold(fabric: str, leaves: SkillLeaves, perception: PerceptionKit, co
                              oversample=config.candidate_oversample, validity_config=config.validity,
                              fallbacks=config.fallbacks_for(config.policy.mode),
                              repeat_guard=config.repeat_guard, restore_config=config.restore,
-                             folded_edge=config.folded_edge)])]),
+                             folded_edge=config.folded_edge,
+                             # only the multi policy may trade a fling for a pull
+                             line_fling=config.line_fling if config.policy.mode == "multi" else None,
+                             fabric=fabric)])]),
         RecordAttempt(name="record unfold attempt", child=attempt, swallow_failure=True, candidate_fallback=True),
         observe_in_view("after action")])
     return Seq(name="unfold", memory=True, children=[

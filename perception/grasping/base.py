@@ -51,6 +51,12 @@ class GraspAction:
             raise ValueError(f"target_px is a pick_drag parameter, not {self.primitive}'s")
 
 
+def is_centre_line_fling(action: GraspAction) -> bool:
+    """A fling held at the mask's extremes on a line through its centre (``width_px`` None,
+    DextAIRity's rule): no garment edge is known, so the cloth may be held by any two points."""
+    return action.primitive == "fling" and action.width_px is None
+
+
 class GraspPolicy(Protocol):
     name: str
 

@@ -31,6 +31,8 @@ def test_unknown_tree_lists_known(capsys):
     (["--bogus"], ["--bogus"]),
     (["--policy", "sock"], ["unknown policy", "sock"]),
     (["--fold-carry", "each"], ["--fold-carry", "each"]),
+    (["--line-fling-below", "-0.1"], ["--line-fling-below"]),
+    (["--line-fling-below", "nan"], ["--line-fling-below"]),
 ])
 def test_bad_options_give_one_line_and_exit_2(argv, words, capsys, tmp_path):
     assert main(argv + ["--out", str(tmp_path / "o"), "--dump-only"]) == 2
@@ -95,6 +97,7 @@ def test_paper_gate_turns_our_unfold_additions_off():
     assert paper.flat_gate == PAPER_GATE and paper.flat_gate.bar_for("towel") is None
     assert not paper.stall_escape.enabled and not paper.folded_edge.enabled
     assert paper.policy.drag_below_ratio == 1.0
+    assert paper.line_fling.max_coverage is None
 
 
 def test_fold_carry_reaches_the_towel_fold_config():
@@ -102,6 +105,14 @@ def test_fold_carry_reaches_the_towel_fold_config():
 
     assert parse_options(["--tree", "fold_towel"]).config.towel_fold.carry == "longer"
     assert parse_options(["--tree", "fold_towel", "--fold-carry", "corners"]).config.towel_fold.carry == "corners"
+
+
+def test_line_fling_below_reaches_the_unfold_config():
+    from executive.run import parse_options
+
+    assert parse_options([]).config.unfold.line_fling.max_coverage == 0.6
+    assert parse_options(["--line-fling-below", "0.7"]).config.unfold.line_fling.max_coverage == 0.7
+    assert parse_options(["--line-fling-below", "inf"]).config.unfold.line_fling.max_coverage is None
 
 
 def test_the_shipped_unet_is_the_default_keypoint_detector(capsys, tmp_path):
