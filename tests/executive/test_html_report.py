@@ -261,3 +261,16 @@ def test_graphviz_svg_is_inlined_without_prolog_or_namespaces(tmp_path):
     assert '<svg width="80pt" height="40pt"><g><title>fold_tshirt</title>' in text
     assert "<?xml" not in text and "DOCTYPE svg" not in text and "http" not in text
     assert "<pre>{-} fold_tshirt" not in text
+
+
+def test_a_withheld_centre_line_fling_is_explained_as_such():
+    from executive.html_report import explain_choice
+
+    base = {"primitive": "pick_place", "coverage": 0.7, "fling_probability": 0.99, "fallback_from": "fling"}
+    row = {"primitive": "pick_place"}
+    summary = {"config": {"policy": "multi"}}
+    withheld = explain_choice({**base, "line_fling_withheld": True}, row, summary)
+    assert any("centre-line" in line and "withheld" in line for line in withheld)
+    plain = explain_choice({**base, "line_fling_withheld": False}, row, summary)
+    assert any("had no valid grasp" in line for line in plain)
+    assert not any("centre-line" in line for line in plain)
