@@ -165,8 +165,10 @@ def main(argv=None) -> int:
     # The configuration that ran is each episode's own (in its summary); this block names the code
     # that tabulated them.
     meta = describe(TreeConfig(), argv, "benchmarks.fling_kinds", seeds, {})
+    # The README's results table shows the band the centre-line fling bar is about.
+    rows = {f"{c.kind} from {c.band}, mean gain": {"now": c.mean_gain} for c in cells if c.band == "0.6-0.8"}
     data = {"meta": dict(meta), "fabric": args.fabric, "episodes": len(summaries), "inputs": inputs,
-            "cells": [asdict(c) for c in cells], "actions": [asdict(a) for a in actions]}
+            "rows": rows, "cells": [asdict(c) for c in cells], "actions": [asdict(a) for a in actions]}
     write_record(args.out, data, render)
     return 0
 
