@@ -121,10 +121,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="flings held at the mask's extremes on a line through its centre (no towel edge known) "
                         "only below coverage C; above it such an action becomes a pick & place (towel; inf: at any "
                         "coverage)")
-    # record, not enforce, by default: the measured joints of a fling's lay-down with the towel held
-    # reach 1.2 x the acceleration limit the commanded trajectory keeps (crumpled towel, seed 2000),
-    # and enforcing that stopped the episode after its first action.
-    p.add_argument("--monitor", choices=("enforce", "record", "off"), default="record",
+    # Enforced by default: since the simulator keeps a motion that began with physics physical to its
+    # end, the measured joints stayed within the limits over the towel evaluation row and the
+    # development census (docs/results/towel-crumpled-fold-eval, census-towel-crumpled).
+    p.add_argument("--monitor", choices=("enforce", "record", "off"), default="enforce",
                    help="the motion monitor on every executed control step (joint position, velocity, "
                         "acceleration limits and clearance): enforce stops both arms and fails the skill, record "
                         "only counts (the summary's motion_monitor)")
@@ -167,7 +167,7 @@ class RunOptions:
     grasp_weights: Path | None = None
     park: str = "retract"
     init_file: Path | None = None
-    monitor: str = "record"
+    monitor: str = "enforce"
     argv: tuple[str, ...] = ()  # the command line, for the summary's provenance
     garment: object = None  # a --garment file's spec (sim.garments); None: the fabric's default garment
     rerun: Path | None = None  # --rerun: the .rrd file to record the episode into

@@ -45,4 +45,4 @@ def test_fold_towel_from_mild_dry_run(tmp_path):
     assert (rc == 0) == (summary["status"] == "SUCCESS")
     # The motion monitor checked every executed control step and found nothing.
     monitor = summary["motion_monitor"]
-    assert monitor["mode"] == "record" and monitor["steps_checked"] > 100 and monitor["violations"] == 0
+    assert monitor["mode"] == "enforce" and monitor["steps_checked"] > 100 and monitor["violations"] == 0
