@@ -33,7 +33,8 @@ class CellRequest:
     # seeded ``init`` state: replays one moment of an episode.
     init_file: object = None
     # skills.monitor.MonitorConfig.mode for every executed control step: "enforce" stops both arms
-    # and fails the skill on a joint-limit or clearance violation, "record" only counts, "off" checks nothing.
+    # and fails the skill on a joint-limit or clearance violation, "record" only counts, "off"
+    # checks nothing.
     monitor: str = "enforce"
     # The garment's spec (sim.garments.TowelSpec / TShirtSpec, e.g. from garment_from_file);
     # None: the fabric's default garment.
